@@ -1,0 +1,23 @@
+# pneu-servo: every target does its own set-up (scripts/setup.sh is idempotent and fast when warm).
+.PHONY: setup test test-unit test-system demo bench clean
+
+setup:
+	@bash scripts/setup.sh
+
+test: setup
+	@bash scripts/run.sh pytest
+
+test-unit: setup
+	@bash scripts/run.sh pytest-unit
+
+test-system: setup
+	@bash scripts/run.sh pytest-system
+
+demo: setup
+	@bash scripts/run.sh demo
+
+bench: setup
+	@bash scripts/run.sh bench
+
+clean:
+	rm -rf build install log .pytest_cache

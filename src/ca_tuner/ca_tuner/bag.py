@@ -1,0 +1,333 @@
+"""rosbag2 bags of pneu-servo runs, written and read with ``rosbags`` (no ROS needed).
+
+The custom types are registered from ``pneu_msgs``' own ``.msg`` files (found through the ament
+index, or a directory given explicitly), never from a copy, so a bag written here carries the
+same definitions and RIHS01 hashes as the generated types and real ``ros2 bag`` reads it.
+
+A bag being written lives in ``<name>.incomplete/`` and is renamed to ``<name>/`` only when the
+writer closes cleanly: a recording that was killed is never mistaken for a complete one.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys.store import Typestore
+
+from .errors import BagError
+from .trace import Trace
+
+PACKAGE = 'pneu_msgs'
+#: relative topic name -> message type of an episode (DESIGN §1)
+TOPIC_TYPES: dict[str, str] = {
+    'state': 'pneu_msgs/msg/ActuatorState',
+    'valve_command': 'pneu_msgs/msg/ValveCommand',
+    'setpoint': 'pneu_msgs/msg/PositionSetpoint',
+    'controller_state': 'pneu_msgs/msg/ControllerState',
+}
+STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+INCOMPLETE_SUFFIX = '.incomplete'
+
+
+def msg_dir() -> Path:
+    """Directory of ``pneu_msgs``' installed ``.msg`` files, found through the ament index."""
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+    except ImportError as err:  # pragma: no cover - ament_index_python ships with ROS
+        msg = 'ament_index_python is not importable: pass msg_dir explicitly'
+        raise BagError(msg) from err
+    try:
+        share = Path(get_package_share_directory(PACKAGE))
+    except PackageNotFoundError as err:
+        msg = f'package {PACKAGE!r} is not in the ament index: source the workspace first'
+        raise BagError(msg) from err
+    return share / 'msg'
+
+
+def pneu_types(directory: Path | None = None) -> dict[str, Any]:
+    """Parse every ``.msg`` file of ``pneu_msgs`` into rosbags type definitions."""
+    directory = msg_dir() if directory is None else Path(directory)
+    files = sorted(directory.glob('*.msg'))
+    if not files:
+        msg = f'no .msg files in {str(directory)!r}'
+        raise BagError(msg)
+    types: dict[str, Any] = {}
+    for path in files:
+        types.update(get_types_from_msg(path.read_text(), f'{PACKAGE}/msg/{path.stem}'))
+    return types
+
+
+def pneu_typestore(directory: Path | None = None) -> Typestore:
+    """A ROS 2 Jazzy typestore with the ``pneu_msgs`` types registered."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(pneu_types(directory))
+    return store
+
+
+def stamp_ns(header: Any) -> int:
+    """Integer nanoseconds of a ``std_msgs/Header`` (rosbags or rclpy object)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class BagWriter:
+    """Write an episode's topics to a rosbag2 bag (mcap by default).
+
+    Parameters
+    ----------
+    path : Path
+        Final bag directory; must not exist. Data goes to ``path.incomplete`` until
+        :meth:`close` succeeds.
+    storage : {'mcap', 'sqlite3'}
+        Storage plugin.
+    typestore : Typestore, optional
+        Store with ``pneu_msgs`` registered (:func:`pneu_typestore` by default).
+    namespace : str
+        Prefix of the topic names, e.g. ``'/axis1'`` (default: root namespace).
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        storage: str = 'mcap',
+        typestore: Typestore | None = None,
+        namespace: str = '',
+    ) -> None:
+        if storage not in STORAGES:
+            msg = f'unknown bag storage {storage!r}: use one of {sorted(STORAGES)}'
+            raise BagError(msg)
+        self.path = Path(path)
+        if self.path.exists():
+            msg = f'bag {str(self.path)!r} already exists'
+            raise BagError(msg)
+        self.partial = self.path.with_name(self.path.name + INCOMPLETE_SUFFIX)
+        if self.partial.exists():
+            msg = f'an interrupted recording is in the way: {str(self.partial)!r}'
+            raise BagError(msg)
+        self.typestore = typestore or pneu_typestore()
+        self.namespace = namespace.rstrip('/')
+        self.counts: dict[str, int] = {}
+        self._writer = Writer(self.partial, version=9, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        self._conns: dict[str, Any] = {}
+        for name, msgtype in TOPIC_TYPES.items():
+            topic = f'{self.namespace}/{name}' if self.namespace else f'/{name}'
+            self._conns[name] = self._writer.add_connection(
+                topic, msgtype, typestore=self.typestore
+            )
+            self.counts[name] = 0
+        self._open = True
+
+    def write(self, name: str, msg: Any, log_time_ns: int) -> None:
+        """Serialize a rosbags message object ``msg`` on topic ``name`` at ``log_time_ns``."""
+        if name not in self._conns:
+            msg_ = f'topic {name!r} is not an episode topic ({sorted(self._conns)})'
+            raise BagError(msg_)
+        data = self.typestore.serialize_cdr(msg, TOPIC_TYPES[name])
+        self.write_cdr(name, data, log_time_ns)
+
+    def write_cdr(self, name: str, data: bytes | memoryview, log_time_ns: int) -> None:
+        """Write an already CDR-serialized message (e.g. from ``rclpy.serialization``)."""
+        self._writer.write(self._conns[name], int(log_time_ns), data)
+        self.counts[name] += 1
+
+    def close(self) -> Path:
+        """Finish the bag (metadata written) and move it to its final name."""
+        if self._open:
+            self._writer.close()
+            self._open = False
+            self.partial.rename(self.path)
+        return self.path
+
+    def abandon(self) -> Path:
+        """Close the files but keep the bag marked incomplete (``*.incomplete``)."""
+        if self._open:
+            self._writer.close()
+            self._open = False
+        return self.partial
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abandon()
+
+
+@dataclass(frozen=True)
+class BagMessages:
+    """The episode topics of one namespace of a bag, deserialized, in log-time order."""
+
+    path: Path
+    namespace: str
+    #: topic name (relative) -> list of (log_time_ns, message)
+    topics: dict[str, list[tuple[int, Any]]]
+
+
+def _check_bag_path(path: Path) -> None:
+    if path.name.endswith(INCOMPLETE_SUFFIX):
+        msg = f'bag {str(path)!r} is an interrupted recording (marked incomplete)'
+        raise BagError(msg)
+    if not path.exists():
+        msg = f'bag {str(path)!r} does not exist'
+        raise BagError(msg)
+    if path.is_dir() and not (path / 'metadata.yaml').exists():
+        msg = f'bag {str(path)!r} has no metadata.yaml: not a rosbag2 bag, or its recording was interrupted'
+        raise BagError(msg)
+
+
+def _namespaces(topics: Sequence[str]) -> dict[str, dict[str, str]]:
+    """Group ``/ns/.../name`` topics by namespace for the episode topic names."""
+    found: dict[str, dict[str, str]] = {}
+    for topic in topics:
+        match = re.fullmatch(r'(.*)/([^/]+)', topic)
+        if match and match.group(2) in TOPIC_TYPES:
+            found.setdefault(match.group(1), {})[match.group(2)] = topic
+    return found
+
+
+def read_messages(
+    path: Path | str, *, namespace: str | None = None, typestore: Typestore | None = None
+) -> BagMessages:
+    """Read the episode topics of a bag (ours or ``ros2 bag record``'s, mcap or sqlite3).
+
+    Raises
+    ------
+    BagError
+        For a missing, truncated or foreign bag, a bag without our topics, several namespaces
+        and none chosen, or a message definition that differs from ``pneu_msgs``' own.
+    """
+    from rosbags.highlevel import AnyReader
+
+    path = Path(path)
+    _check_bag_path(path)
+    store = typestore or pneu_typestore()
+    try:
+        reader = AnyReader([path], default_typestore=store)
+        reader.open()
+    except Exception as err:  # rosbags raises several classes for broken files
+        msg = f'cannot open bag {str(path)!r}: {err}'
+        raise BagError(msg) from err
+    try:
+        groups = _namespaces([c.topic for c in reader.connections])
+        if namespace is None:
+            if not groups:
+                have = sorted({c.topic for c in reader.connections})
+                msg = f'bag {str(path)!r} has none of the topics {sorted(TOPIC_TYPES)} (it has {have})'
+                raise BagError(msg)
+            if len(groups) > 1:
+                msg = f'bag {str(path)!r} holds several axes {sorted(groups)}: choose a namespace'
+                raise BagError(msg)
+            namespace = next(iter(groups))
+        namespace = namespace.rstrip('/')
+        if namespace not in groups:
+            msg = f'bag {str(path)!r} has no episode topics in namespace {namespace!r}'
+            raise BagError(msg)
+        wanted = {}
+        for conn in reader.connections:
+            name = conn.topic.rsplit('/', 1)[-1]
+            if groups[namespace].get(name) != conn.topic:
+                continue
+            if conn.msgtype != TOPIC_TYPES[name]:
+                msg = f'bag {str(path)!r}: topic {conn.topic!r} has type {conn.msgtype!r}, expected {TOPIC_TYPES[name]!r}'
+                raise BagError(msg)
+            ours = store.hash_rihs01(conn.msgtype)
+            theirs = getattr(conn, 'digest', '') or ''
+            if theirs.startswith('RIHS01_') and theirs != ours:
+                msg = f'bag {str(path)!r}: {conn.msgtype!r} on {conn.topic!r} has a different message definition ({theirs} != {ours} of pneu_msgs)'
+                raise BagError(msg)
+            wanted[conn.id] = (name, conn)
+        topics: dict[str, list[tuple[int, Any]]] = {name: [] for name in TOPIC_TYPES}
+        conns = [c for _, c in wanted.values()]
+        for conn, log_ns, raw in reader.messages(connections=conns):
+            name = wanted[conn.id][0]
+            topics[name].append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
+    except BagError:
+        raise
+    except Exception as err:
+        msg = f'bag {str(path)!r} is unreadable (truncated or corrupt?): {err}'
+        raise BagError(msg) from err
+    finally:
+        reader.close()
+    return BagMessages(path=path, namespace=namespace, topics=topics)
+
+
+def messages_to_trace(bag: BagMessages) -> Trace:
+    """Turn a bag's episode topics into a :class:`~ca_tuner.trace.Trace` on the state grid.
+
+    The setpoint in force at a state is the last setpoint logged at or before that state
+    (zero-order hold in log time); commands and controller diagnostics are matched to the
+    state by header stamp (a command carries its state's stamp, DESIGN §1). Samples before
+    the first setpoint are dropped.
+    """
+    states = bag.topics['state']
+    if not states:
+        msg = f'bag {str(bag.path)!r} has no messages on {bag.namespace}/state'
+        raise BagError(msg)
+    setpoints = bag.topics['setpoint']
+    if not setpoints:
+        msg = f'bag {str(bag.path)!r} has no messages on {bag.namespace}/setpoint'
+        raise BagError(msg)
+    log_s = np.array([lt for lt, _ in states], dtype=np.int64)
+    t = np.array([stamp_ns(m.header) for _, m in states], dtype=np.int64)
+    sp_log = np.array([lt for lt, _ in setpoints], dtype=np.int64)
+    sp_pos = np.array([m.position for _, m in setpoints], dtype=float)
+    idx = np.searchsorted(sp_log, log_s, side='right') - 1
+    keep = idx >= 0
+    cmd_by_stamp = {stamp_ns(m.header): m.voltage for _, m in bag.topics['valve_command']}
+    sat_by_stamp = {stamp_ns(m.header): bool(m.saturated) for _, m in bag.topics['controller_state']}
+    order = np.argsort(t[keep], kind='stable')
+    t_k = t[keep][order]
+    # drop repeated stamps (a re-published state) so that time is strictly increasing
+    uniq = np.concatenate(([True], np.diff(t_k) > 0))
+    sel = np.flatnonzero(keep)[order][uniq]
+    if len(sel) < 2:
+        msg = f'bag {str(bag.path)!r} has fewer than two states after the first setpoint'
+        raise BagError(msg)
+    msgs = [states[i][1] for i in sel]
+    stamps = t[sel]
+    return Trace(
+        t_s=(stamps - stamps[0]) * 1e-9,
+        setpoint_m=sp_pos[idx[sel]],
+        position_m=np.array([m.position for m in msgs], dtype=float),
+        command_v=np.array([cmd_by_stamp.get(int(s), np.nan) for s in stamps], dtype=float),
+        velocity_m_s=np.array([m.velocity for m in msgs], dtype=float),
+        pressure_1_pa=np.array([m.pressure_1 for m in msgs], dtype=float),
+        pressure_2_pa=np.array([m.pressure_2 for m in msgs], dtype=float),
+        saturated=np.array([sat_by_stamp.get(int(s), False) for s in stamps], dtype=bool),
+    )
+
+
+def read_trace(path: Path | str, *, namespace: str | None = None) -> Trace:
+    """Read a bag and return its run as a :class:`~ca_tuner.trace.Trace`."""
+    return messages_to_trace(read_messages(path, namespace=namespace))
+
+
+def iter_bags(paths: Sequence[Path | str]) -> Iterator[Path]:
+    """Expand arguments to bag directories (a folder of bags gives each bag inside it)."""
+    for raw in paths:
+        path = Path(raw)
+        if path.is_dir() and not (path / 'metadata.yaml').exists():
+            inner = sorted(p.parent for p in path.glob('*/metadata.yaml'))
+            if inner:
+                yield from inner
+                continue
+        yield path

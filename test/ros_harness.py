@@ -1,0 +1,98 @@
+"""Helpers for tests that bring up nodes: domain isolation and process supervision."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from ament_index_python.packages import get_package_prefix
+
+
+@contextlib.contextmanager
+def isolated_domain(first: int = 11, last: int = 100) -> Iterator[int]:
+    """Hold an exclusive ``ROS_DOMAIN_ID`` and localhost-only discovery while inside."""
+    lock_dir = Path(tempfile.gettempdir()) / 'pneu-ros-domains'
+    lock_dir.mkdir(exist_ok=True)
+    for domain in range(first, last + 1):
+        handle = open(lock_dir / f'{domain}.lock', 'w')  # noqa: SIM115 - held while inside
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                 'ROS_LOCALHOST_ONLY')}
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        os.environ.pop('ROS_LOCALHOST_ONLY', None)
+        try:
+            yield domain
+        finally:
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+            handle.close()
+        return
+    raise RuntimeError(f'no free ROS domain in {first}..{last} (lock files in {lock_dir})')
+
+
+def executable(package: str, name: str) -> Path:
+    """Path of an installed executable, where ``ros2 run package name`` finds it."""
+    path = Path(get_package_prefix(package)) / 'lib' / package / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable of package {package!r}')
+    return path
+
+
+class ProcessGroup:
+    """Processes started for one test; each in its own session, all stopped at the end."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = Path(log_dir)
+        self.procs: list[tuple[str, subprocess.Popen[bytes]]] = []
+
+    def start(self, package: str, name: str, args: Sequence[str] = (),
+              env: dict[str, str] | None = None, label: str | None = None
+              ) -> subprocess.Popen[bytes]:
+        """Start ``package``'s executable ``name`` with ``args``; output goes to a log file."""
+        label = label or f'{name}-{len(self.procs)}'
+        log = open(self.log_dir / f'{label}.log', 'wb')  # noqa: SIM115 - closed with process
+        proc = subprocess.Popen(
+            [str(executable(package, name)), *args], stdout=log, stderr=subprocess.STDOUT,
+            env={**os.environ, **(env or {})}, start_new_session=True)
+        self.procs.append((label, proc))
+        return proc
+
+    def log(self, label: str) -> str:
+        """Everything a process printed so far."""
+        return (self.log_dir / f'{label}.log').read_text(errors='replace')
+
+    def stop(self, proc: subprocess.Popen[bytes], timeout: float = 5.0) -> int:
+        """SIGINT the process group, wait, then SIGKILL; returns the exit code."""
+        if proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        return proc.returncode
+
+    def stop_all(self) -> None:
+        """Stop every process of this group (also the ones that already exited)."""
+        for _, proc in reversed(self.procs):
+            self.stop(proc)
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and any(p.poll() is None for _, p in self.procs):
+            time.sleep(0.05)
