@@ -25,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'controller = it2flc_controller.node:main',
+            'sim_axis = it2flc_controller.bringup:main',
         ],
     },
 )

@@ -1,0 +1,273 @@
+"""Run episodes against a live axis over ROS: set gains, reset, drive setpoints, record a bag.
+
+:class:`EpisodeRunner` is the ROS side shared by the ``tuner`` node, ``make demo`` and the
+system tests. It talks only to what a real axis also offers (``state``, ``valve_command``,
+``setpoint``, ``controller_state``, the controller's parameter services); the sim's
+``plant_sim/reset`` service is used when it exists, otherwise the runner waits for the axis to
+come to rest. The time base of an episode is the state stamps (sim time in lockstep).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
+from rcl_interfaces.msg import ParameterValue
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
+from std_srvs.srv import Trigger
+
+from .bag import BagWriter
+from .errors import TunerError
+
+#: a setpoint profile: time since the episode's start [s] -> position [m]
+Profile = Callable[[float], float]
+
+
+def step_profile(start_m: float, size_m: float, step_time_s: float) -> Profile:
+    """Hold ``start_m`` until ``step_time_s``, then ``start_m + size_m``."""
+    return lambda t: start_m + (size_m if t >= step_time_s else 0.0)
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits that abort an episode (scored as failed).
+
+    Attributes
+    ----------
+    max_error_m : float
+        Largest allowed |r - y| beyond the step size [m].
+    min_pressure_pa, max_pressure_pa : float
+        Band of both chamber pressures [Pa abs].
+    max_saturated_s : float
+        Longest allowed run of consecutive saturated commands [s].
+    """
+
+    max_error_m: float = 0.05
+    min_pressure_pa: float = 0.9e5
+    max_pressure_pa: float = 8.0e5
+    max_saturated_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Outcome of one episode."""
+
+    bag: Path | None
+    completed: bool
+    message: str
+    n_states: int
+    duration_s: float
+
+
+def _to_param_msg(name: str, value: Any) -> ParameterMsg:
+    return Parameter(name, value=value).to_parameter_msg()
+
+
+class EpisodeRunner(Node):
+    """An rclpy node that drives episodes on one axis (namespace ``ns``).
+
+    Spins in a background thread; the public methods block until done and are meant to be
+    called from the main thread.
+    """
+
+    def __init__(self, ns: str = '', *, use_sim_time: bool = True, name: str = 'episode_runner'
+                 ) -> None:
+        super().__init__(name, namespace=ns or '/',
+                         parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
+        self.ns = ns.rstrip('/')
+        self._lock = threading.RLock()
+        self._bag: BagWriter | None = None
+        self._profile: Profile | None = None
+        self._t0_ns: int | None = None
+        self._last_state: ActuatorState | None = None
+        self._n_states = 0
+        self._last_r: float | None = None
+        self._abort: str | None = None
+        self._sat_run_ns = 0
+        self._limits = SafetyLimits()
+        self._step_size = 0.0
+        self._sp_pub = self.create_publisher(PositionSetpoint, 'setpoint', QoSProfile(depth=10))
+        # best effort (matches any publisher) with deep queues so that bursts are not lost
+        deep = QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability)
+        self.create_subscription(ActuatorState, 'state', self._on_state, deep)
+        self.create_subscription(ValveCommand, 'valve_command',
+                                 lambda m: self._record('valve_command', m), deep)
+        self.create_subscription(ControllerState, 'controller_state', self._on_diag,
+                                 QoSProfile(depth=1000))
+        self._params = AsyncParameterClient(self, f'{self.ns}/controller')
+        self._reset = self.create_client(Trigger, f'{self.ns}/plant_sim/reset')
+        self._executor = EventsExecutor()
+        self._executor.add_node(self)
+        self._spinning = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._spinning and rclpy.ok():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    # ------------------------------------------------------------------ plumbing
+    def _wait(self, future: Any, timeout_s: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TunerError(f'{what}: no answer within {timeout_s} s')
+            time.sleep(0.002)
+        return future.result()
+
+    def wait_for_axis(self, timeout_s: float = 20.0) -> None:
+        """Block until states arrive, the controller's parameter services and the setpoint
+        subscription are up."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if (self._last_state is not None and self._params.services_are_ready()
+                    and self._sp_pub.get_subscription_count() > 0):
+                return
+            time.sleep(0.05)
+        missing = [w for w, ok in (('state', self._last_state is not None),
+                                   ('controller parameters', self._params.services_are_ready()),
+                                   ('setpoint subscriber', self._sp_pub.get_subscription_count()))
+                   if not ok]
+        raise TunerError(f'axis {self.ns or "/"!r} not ready after {timeout_s} s: missing {missing}')
+
+    def set_gains(self, values: Mapping[str, Any], timeout_s: float = 5.0) -> tuple[bool, str]:
+        """Set controller parameters in one ``set_parameters_atomically`` call.
+
+        Returns ``(successful, reason)``; a refusal is not an exception.
+        """
+        params = [Parameter(k, value=v) for k, v in values.items()]
+        result = self._wait(self._params.set_parameters_atomically(params), timeout_s,
+                            'set_parameters_atomically')
+        return bool(result.result.successful), str(result.result.reason)
+
+    def get_params(self, names: list[str], timeout_s: float = 5.0) -> dict[str, Any]:
+        """Read controller parameters."""
+        result = self._wait(self._params.get_parameters(names), timeout_s, 'get_parameters')
+        return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
+                for n, v in zip(names, result.values)}
+
+    def reset_axis(self, settle_timeout_s: float = 5.0) -> str:
+        """Reset the plant through ``plant_sim/reset`` if offered, else wait for rest."""
+        if self._reset.wait_for_service(timeout_sec=0.5):
+            res = self._wait(self._reset.call_async(Trigger.Request()), 5.0, 'plant reset')
+            if not res.success:
+                raise TunerError(f'plant reset refused: {res.message}')
+            return res.message
+        deadline = time.monotonic() + settle_timeout_s
+        while time.monotonic() < deadline:
+            s = self._last_state
+            if s is not None and abs(s.velocity) < 1e-3:
+                return 'no reset service: axis at rest'
+            time.sleep(0.01)
+        raise TunerError(f'axis did not come to rest within {settle_timeout_s} s')
+
+    def publish_setpoint(self, position: float) -> None:
+        """Publish a setpoint stamped with the node's clock."""
+        msg = PositionSetpoint(position=float(position))
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._sp_pub.publish(msg)
+        with self._lock:
+            self._record('setpoint', msg)
+        self._last_r = float(position)
+
+    # ------------------------------------------------------------------ callbacks
+    def _record(self, topic: str, msg: Any) -> None:
+        with self._lock:
+            if self._bag is not None:
+                self._bag.write_cdr(topic, serialize_message(msg),
+                                    self.get_clock().now().nanoseconds)
+
+    def _on_diag(self, msg: ControllerState) -> None:
+        self._record('controller_state', msg)
+        if self._bag is not None and self._profile is not None:
+            if msg.saturated:
+                self._sat_run_ns += 1_000_000
+                if self._sat_run_ns * 1e-9 > self._limits.max_saturated_s:
+                    self._abort = f'saturated for more than {self._limits.max_saturated_s} s'
+            else:
+                self._sat_run_ns = 0
+
+    def _on_state(self, msg: ActuatorState) -> None:
+        self._last_state = msg
+        if self._bag is None or self._profile is None:
+            return
+        with self._lock:
+            self._record('state', msg)
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if self._t0_ns is None:
+                self._t0_ns = stamp
+            self._n_states += 1
+            t = (stamp - self._t0_ns) * 1e-9
+            self._t_last = t
+            r = self._profile(t)
+            if r != self._last_r:
+                self.publish_setpoint(r)
+            lim = self._limits
+            if not (math.isfinite(msg.position) and abs(r - msg.position)
+                    <= abs(self._step_size) + lim.max_error_m):
+                self._abort = f'position {msg.position!r} m left the band around {r} m'
+            for p in (msg.pressure_1, msg.pressure_2):
+                if not (lim.min_pressure_pa <= p <= lim.max_pressure_pa):
+                    self._abort = f'pressure {p!r} Pa outside the safety band'
+
+    # ------------------------------------------------------------------ episodes
+    def run_episode(self, profile: Profile, duration_s: float, bag_path: Path | str | None,
+                    *, storage: str = 'mcap', step_size_m: float = 0.0,
+                    limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0
+                    ) -> EpisodeResult:
+        """Drive ``profile`` for ``duration_s`` of state time, recording to ``bag_path``."""
+        self._limits = limits or SafetyLimits()
+        self._step_size = step_size_m
+        self._abort = None
+        self._sat_run_ns = 0
+        self._n_states = 0
+        self._t0_ns = None
+        self._t_last = 0.0
+        self._last_r = None
+        bag = BagWriter(bag_path, storage=storage, namespace=self.ns) if bag_path else None
+        with self._lock:
+            self._bag = bag
+            self._profile = profile
+        self.publish_setpoint(profile(0.0))
+        deadline = time.monotonic() + wall_timeout_s
+        message = 'completed'
+        completed = True
+        try:
+            while self._t_last < duration_s:
+                if self._abort:
+                    message, completed = f'aborted: {self._abort}', False
+                    break
+                if time.monotonic() > deadline:
+                    message, completed = f'wall timeout after {wall_timeout_s} s', False
+                    break
+                time.sleep(0.002)
+        finally:
+            with self._lock:
+                self._profile = None
+                self._bag = None
+                path = bag.close() if bag else None
+        return EpisodeResult(bag=path, completed=completed, message=message,
+                             n_states=self._n_states, duration_s=self._t_last)
+
+    def close(self) -> None:
+        """Stop spinning and destroy the node."""
+        self._spinning = False
+        self._thread.join(timeout=2.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self.destroy_node()
+
+
+__all__ = ['EpisodeRunner', 'EpisodeResult', 'SafetyLimits', 'step_profile', 'ParameterValue']

@@ -1,0 +1,149 @@
+"""``sim_axis``: bring up plant_sim + controller without ``launch`` (supervised processes).
+
+The same two nodes as ``sim_axis.launch.py``, for machines where ``ros2 launch`` is missing:
+the installed executables are found through the ament index (where ``ros2 run`` finds them),
+started in their own process groups, Ctrl-C / SIGTERM is forwarded to them, and if one of them
+dies the others are stopped and ``sim_axis`` exits non-zero saying which one died.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def executable(package: str, name: str) -> str:
+    """Installed path of ``package``'s executable ``name`` (``lib/<package>/<name>``)."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / 'lib' / package / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{str(path)!r} is not an executable of {package!r}')
+    return str(path)
+
+
+def node_commands(namespace: str = '', clock_mode: str = 'realtime',
+                  params_file: str | None = None, plant_args: Sequence[str] = (),
+                  controller_args: Sequence[str] = (), with_controller: bool = True
+                  ) -> list[tuple[str, list[str]]]:
+    """The command lines of the nodes: ``[(label, argv), ...]``."""
+    ns = ['-r', f'__ns:={namespace}'] if namespace else []
+    plant = [executable('pneu_plant_sim', 'plant_sim'), '--ros-args', *ns,
+             '-p', f'clock_mode:={clock_mode}', *plant_args]
+    cmds = [('plant_sim', plant)]
+    if with_controller:
+        ctrl = [executable('it2flc_controller', 'controller'), '--ros-args', *ns,
+                '-p', f"use_sim_time:={'true' if clock_mode == 'lockstep' else 'false'}"]
+        if params_file:
+            ctrl += ['--params-file', params_file]
+        cmds.append(('controller', ctrl + list(controller_args)))
+    return cmds
+
+
+class Supervisor:
+    """Start processes, forward signals, stop all when one dies."""
+
+    def __init__(self, commands: list[tuple[str, list[str]]], log_dir: Path | None = None
+                 ) -> None:
+        self.commands = commands
+        self.log_dir = log_dir
+        self.procs: list[tuple[str, subprocess.Popen[bytes]]] = []
+
+    def start(self) -> None:
+        for label, argv in self.commands:
+            out = None
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                out = open(self.log_dir / f'{label}.log', 'wb')  # noqa: SIM115
+            self.procs.append((label, subprocess.Popen(
+                argv, stdout=out, stderr=subprocess.STDOUT if out else None,
+                start_new_session=True)))
+
+    def dead(self) -> list[tuple[str, int]]:
+        return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
+
+    def stop(self, timeout: float = 5.0) -> None:
+        for _, p in self.procs:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for _, p in self.procs:
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+
+    def __enter__(self) -> Supervisor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``sim_axis``."""
+    ap = argparse.ArgumentParser(prog='sim_axis', description=__doc__.splitlines()[0])
+    ap.add_argument('--namespace', default='', help='axis namespace, e.g. /axis1')
+    ap.add_argument('--clock-mode', choices=('realtime', 'lockstep'), default='realtime')
+    ap.add_argument('--params-file', help='controller parameter YAML (e.g. from tune_offline)')
+    ap.add_argument('--no-controller', action='store_true',
+                    help='only the plant (e.g. to test another controller)')
+    ap.add_argument('--duration', type=float, default=0.0,
+                    help='stop after this many seconds (0: until Ctrl-C)')
+    ap.add_argument('--plant-arg', action='append', default=[],
+                    help='extra plant_sim ROS argument, e.g. -p initial_position:=0.05')
+    ap.add_argument('--controller-arg', action='append', default=[],
+                    help='extra controller ROS argument, e.g. -p kp:=6.0')
+    args = ap.parse_args(argv)
+    try:
+        cmds = node_commands(args.namespace, args.clock_mode, args.params_file,
+                             [a for x in args.plant_arg for a in x.split(maxsplit=1)],
+                             [a for x in args.controller_arg for a in x.split(maxsplit=1)],
+                             not args.no_controller)
+    except Exception as err:  # noqa: BLE001 - a clear line instead of a traceback
+        print(f'sim_axis: error: {err}', file=sys.stderr)
+        return 2
+    stop = {'now': False}
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop['now'] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    sup = Supervisor(cmds)
+    sup.start()
+    start = time.monotonic()
+    code = 0
+    try:
+        while not stop['now']:
+            dead = sup.dead()
+            if dead:
+                label, rc = dead[0]
+                print(f'sim_axis: error: {label} exited with code {rc}: stopping the others',
+                      file=sys.stderr)
+                code = 1
+                break
+            if args.duration and time.monotonic() - start >= args.duration:
+                break
+            time.sleep(0.05)
+    finally:
+        sup.stop()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""``controller``: the PD-like IT2-FLC (or T1-FLC, or PID) as a ROS 2 node.
+
+Subscribes ``state`` (pneu_msgs/ActuatorState, sensor QoS) and ``setpoint``
+(pneu_msgs/PositionSetpoint, reliable); publishes ``valve_command`` once per received state,
+stamped with that state's stamp, and ``controller_state`` (diagnostics). Every field of
+:class:`~it2flc_controller.controller.ControllerConfig` is a ROS parameter of the same name;
+changes (also ``set_parameters_atomically``) are validated by the core and applied between two
+control steps, or refused with the core's reason and nothing changes.
+
+Safety: a non-finite or absurd state, a state older than ``stale_timeout_s``, no setpoint yet,
+or a non-finite computed command give 0 V (the closed valve) with a throttled warning and a
+reason code in ``controller_state.safe_reason``; when states stop coming, a watchdog timer
+commands 0 V every ``stale_timeout_s``. The setpoint's feed-forward velocity is not used.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import rclpy
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+from .controller import PARAM_RANGES, Controller, ControllerConfig
+from .errors import FuzzyError
+
+#: node-only parameters: name -> (default, (min, max), description)
+NODE_PARAMS: dict[str, tuple[float, tuple[float, float], str]] = {
+    'stale_timeout_s': (0.05, (1e-4, 10.0),
+                        'a state older than this (or none for this long) gives 0 V [s]'),
+    'max_abs_position_m': (1.0, (1e-3, 100.0), 'states beyond this position are absurd [m]'),
+    'max_pressure_pa': (2.0e6, (1e4, 1e8), 'states above this pressure are absurd [Pa abs]'),
+}
+CHOICES = {'controller_type': ('it2', 't1', 'pid'),
+           'derivative_on': ('measurement', 'error'),
+           'antiwindup_strategy': ('back_calculation', 'none')}
+S = ControllerState
+
+
+def _descriptor(name: str, default: Any) -> ParameterDescriptor:
+    if name in CHOICES:
+        return ParameterDescriptor(description=f'one of {CHOICES[name]}')
+    rng = PARAM_RANGES.get(name)
+    if rng is None:
+        return ParameterDescriptor(description=name)
+    desc = ParameterDescriptor(description=f'{rng.description} [{rng.unit}]')
+    if isinstance(default, float):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(rng.min),
+                                                        to_value=float(rng.max), step=0.0)]
+    return desc
+
+
+class ControllerNode(Node):
+    """ROS shell of :class:`~it2flc_controller.controller.Controller`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller', **kwargs)
+        defaults = ControllerConfig().to_params()
+        for name, value in defaults.items():
+            self.declare_parameter(name, value, _descriptor(name, value))
+        for name, (value, rng, text) in NODE_PARAMS.items():
+            desc = ParameterDescriptor(description=text, floating_point_range=[
+                FloatingPointRange(from_value=rng[0], to_value=rng[1], step=0.0)])
+            self.declare_parameter(name, value, desc)
+        self._config = ControllerConfig.from_params(
+            {n: self.get_parameter(n).value for n in defaults})
+        self._node_cfg = {n: float(self.get_parameter(n).value) for n in NODE_PARAMS}
+        self._core = Controller(self._config)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._cmd_pub = self.create_publisher(ValveCommand, 'valve_command', 10)
+        self._diag_pub = self.create_publisher(ControllerState, 'controller_state', 10)
+        self.create_subscription(ActuatorState, 'state', self._on_state, qos_profile_sensor_data)
+        self.create_subscription(PositionSetpoint, 'setpoint', self._on_setpoint,
+                                 QoSProfile(depth=10))
+        self._setpoint: float | None = None
+        self._last_stamp_ns: int | None = None
+        self._last_state_ns = self.get_clock().now().nanoseconds
+        self._stalled = False
+        self.fault_count = 0
+        self._cmd = ValveCommand()
+        self._diag = ControllerState()
+        self.create_timer(self._node_cfg['stale_timeout_s'], self._on_stale_timer)
+        self.get_logger().info(f'controller: {self._config.controller_type}, '
+                               f'kp={self._config.kp} kd={self._config.kd} ka={self._config.ka} '
+                               f'k_pf={self._config.k_pf}')
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        node_changes = {k: changes.pop(k) for k in list(changes) if k in NODE_PARAMS}
+        for name, value in changes.items():
+            if name in CHOICES and value not in CHOICES[name]:
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} = {value!r} must be one of {CHOICES[name]}')
+        known = set(ControllerConfig().to_params())
+        config_changes = {k: v for k, v in changes.items() if k in known}
+        try:
+            config = self._config.replace(**config_changes) if config_changes else self._config
+        except (FuzzyError, TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        for name, value in node_changes.items():
+            lo, hi = NODE_PARAMS[name][1]
+            if not (isinstance(value, float) and math.isfinite(value) and lo <= value <= hi):
+                return SetParametersResult(successful=False,
+                                           reason=f'{name} = {value!r} is outside [{lo}, {hi}]')
+        if config is not self._config:
+            self._core.set_config(config)
+            self._config = config
+        self._node_cfg.update({k: float(v) for k, v in node_changes.items()})
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_setpoint(self, msg: PositionSetpoint) -> None:
+        if not math.isfinite(msg.position) or abs(msg.position) > self._node_cfg[
+                'max_abs_position_m']:
+            self.get_logger().warn(f'refused setpoint {msg.position!r} m (non-finite or beyond '
+                                   f"{self._node_cfg['max_abs_position_m']} m); keeping the last",
+                                   throttle_duration_sec=1.0)
+            self._setpoint_refused = True
+            return
+        self._setpoint_refused = False
+        self._setpoint = float(msg.position)
+
+    def _state_problem(self, msg: ActuatorState, stamp_ns: int) -> int:
+        values = (msg.position, msg.velocity, msg.pressure_1, msg.pressure_2)
+        cfg = self._node_cfg
+        if (not all(math.isfinite(v) for v in values)
+                or abs(msg.position) > cfg['max_abs_position_m']
+                or not (0.0 <= msg.pressure_1 <= cfg['max_pressure_pa'])
+                or not (0.0 <= msg.pressure_2 <= cfg['max_pressure_pa'])):
+            return S.SAFE_NONFINITE_STATE
+        if self._setpoint is None:
+            return S.SAFE_NO_SETPOINT
+        age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+        if age > cfg['stale_timeout_s']:
+            return S.SAFE_STALE_STATE
+        return S.SAFE_NONE
+
+    def _on_state(self, msg: ActuatorState) -> None:
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._last_state_ns = self.get_clock().now().nanoseconds
+        self._stalled = False
+        reason = self._state_problem(msg, stamp_ns)
+        note = S.SAFE_NONE
+        if reason == S.SAFE_NONE and self._last_stamp_ns is not None \
+                and stamp_ns < self._last_stamp_ns:
+            self._core.reset()
+            note = S.SAFE_CLOCK_JUMP
+            self.get_logger().warn(
+                f'state stamp went backwards ({self._last_stamp_ns * 1e-9:.6f} s -> '
+                f'{stamp_ns * 1e-9:.6f} s: plant restarted or clock reset): filters reset',
+                throttle_duration_sec=1.0)
+        if reason != S.SAFE_NONE:
+            self._publish_safe(msg.header, reason, msg.position)
+            return
+        self._last_stamp_ns = stamp_ns
+        assert self._setpoint is not None
+        out = self._core.step(stamp_ns * 1e-9, self._setpoint, msg.position,
+                              msg.pressure_1, msg.pressure_2)
+        if not math.isfinite(out.command):
+            self._core.reset()
+            self._publish_safe(msg.header, S.SAFE_NONFINITE_OUTPUT, msg.position)
+            return
+        self._cmd.header = msg.header
+        self._cmd.voltage = out.command
+        self._cmd_pub.publish(self._cmd)
+        d = self._diag
+        d.header = msg.header
+        d.setpoint, d.position, d.error, d.error_rate = (
+            self._setpoint, msg.position, out.error, out.error_rate)
+        d.z_lower, d.z_upper, d.pressure_feedback = out.z_lower, out.z_upper, out.pressure_term
+        d.command_unsaturated, d.command, d.saturated = out.cmd_unsat, out.command, out.saturated
+        d.safe_reason, d.fault_count = note, self.fault_count
+        self._diag_pub.publish(d)
+
+    # ------------------------------------------------------------------ safe state
+    _WHY = {S.SAFE_NO_SETPOINT: 'no setpoint received yet',
+            S.SAFE_STALE_STATE: 'state older than the stale timeout',
+            S.SAFE_NONFINITE_STATE: 'state with NaN/inf or absurd values',
+            S.SAFE_NONFINITE_OUTPUT: 'controller computed a non-finite command',
+            S.SAFE_NONFINITE_SETPOINT: 'setpoint refused'}
+
+    def _publish_safe(self, header: Any, reason: int, position: float = math.nan) -> None:
+        """Command 0 V (closed valve) and say why."""
+        self.fault_count += 1
+        self.get_logger().warn(f'commanding 0 V: {self._WHY[reason]}', throttle_duration_sec=1.0)
+        self._cmd.header = header
+        self._cmd.voltage = 0.0
+        self._cmd_pub.publish(self._cmd)
+        d = self._diag
+        d.header = header
+        nan = math.nan
+        d.setpoint = self._setpoint if self._setpoint is not None else nan
+        d.position = position if math.isfinite(position) else nan
+        d.error = d.error_rate = d.z_lower = d.z_upper = d.pressure_feedback = nan
+        d.command_unsaturated = d.command = 0.0
+        d.saturated = False
+        d.safe_reason, d.fault_count = reason, self.fault_count
+        self._diag_pub.publish(d)
+
+    def _on_stale_timer(self) -> None:
+        now = self.get_clock().now()
+        if (now.nanoseconds - self._last_state_ns) * 1e-9 > self._node_cfg['stale_timeout_s']:
+            if not self._stalled:
+                self._core.reset()
+                self._stalled = True
+            self._publish_safe(type(self._cmd.header)(stamp=now.to_msg()),
+                               S.SAFE_STALE_STATE)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run it2flc_controller controller``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        # EventsExecutor halves the per-message overhead of rclpy here; PNEU_EXECUTOR=single
+        # falls back to the standard one. spin_once in a loop: spin() of the experimental
+        # executor was seen to hang on this build.
+        single = os.environ.get('PNEU_EXECUTOR') == 'single'
+        executor = SingleThreadedExecutor() if single else EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except FuzzyError as err:
+        print(f'controller: error: {err}', flush=True)
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

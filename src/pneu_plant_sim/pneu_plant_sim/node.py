@@ -1,0 +1,289 @@
+"""``plant_sim``: the simulated pneumatic axis as a ROS 2 node (a thin shell over the core).
+
+Publishes ``state`` (pneu_msgs/ActuatorState) and takes ``valve_command``
+(pneu_msgs/ValveCommand). Two clock modes:
+
+* ``realtime``: a wall-clock timer advances the plant one control period per tick with the
+  last valid command and publishes the new state stamped with the node's clock.
+* ``lockstep``: the node is the clock source. It publishes ``/clock`` and the state at t_k,
+  waits for the command computed from that state (matched by stamp), applies it over
+  [t_k, t_k + dt) and goes on; if no command comes within ``lockstep_timeout_s`` (wall) it
+  advances with the last command, so the sim never hangs. Runs as fast as the controller
+  answers, deterministically.
+
+Watchdog (the driver contract, see README): no valid command for ``watchdog_s`` of the sim's
+clock closes the valve (0 V); a NaN/inf or out-of-range command is refused and closes the
+valve at once. Both are reported in ``state.status`` and a throttled warning.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from pneu_msgs.msg import ActuatorState, ValveCommand
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from .errors import PlantError
+from .integrate import Disturbance, PlantStepper, SensorModel
+from .model import N_STATE, P1, P2, V, X, XV, initial_state
+from .params import _UNITS, FIELD_NAMES, PARAM_RANGES, PlantParams
+
+#: node parameters other than the plant's: name -> (default, (min, max) or None, description)
+NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
+    'rate_hz': (1000.0, (1.0, 20000.0), 'control / publish rate [Hz]'),
+    'clock_mode': ('realtime', None, "'realtime' (wall timer) or 'lockstep' (publishes /clock)"),
+    'lockstep_timeout_s': (0.05, (1e-4, 10.0),
+                           'lockstep: wall time to wait for a command before advancing [s]'),
+    'watchdog_s': (0.02, (1e-4, 10.0), 'no valid command for this sim time closes the valve [s]'),
+    'initial_position': (0.0, (-0.25, 0.25), 'initial and reset position from mid-stroke [m]'),
+    'disturbance_time_s': (0.0, (0.0, 1e6), 'disturbance step time, sim clock since start [s]'),
+    'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
+    'noise_seed': (0, (0, 2**31 - 1), 'seed of the sensor noise'),
+    'frame_id': ('axis', None, 'frame_id of the published states'),
+}
+SENSOR_FIELDS = tuple(SensorModel.__dataclass_fields__)
+CLOCK_MODES = ('realtime', 'lockstep')
+
+
+def _descriptor(description: str, rng: tuple[float, float] | None, integer: bool = False
+                ) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=description)
+    if rng is not None and not integer:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
+                                                        to_value=float(rng[1]), step=0.0)]
+    return desc
+
+
+def _stamp(t_ns: int) -> Time:
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+class PlantSimNode(Node):
+    """ROS shell of :class:`~pneu_plant_sim.integrate.PlantStepper`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant_sim', **kwargs)
+        for name, (default, rng, text) in NODE_PARAMS.items():
+            self.declare_parameter(name, default, _descriptor(text, rng, isinstance(default, int)))
+        nominal = PlantParams.nominal()
+        for name in FIELD_NAMES:
+            self.declare_parameter(
+                f'plant.{name}', float(getattr(nominal, name)),
+                _descriptor(f'plant parameter {name} [{_UNITS[name]}]', PARAM_RANGES[name]))
+        for name in SENSOR_FIELDS:
+            self.declare_parameter(f'noise.{name}', 0.0,
+                                   _descriptor(f'sensor model {name} (SI)', (0.0, 1e9)))
+        cfg = self._config_from({p.name: p.value for p in self._parameters.values()})
+        self._apply_config(cfg, reset=True)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._state_pub = self.create_publisher(ActuatorState, 'state', 10)
+        self.create_subscription(ValveCommand, 'valve_command', self._on_command,
+                                 qos_profile_sensor_data)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._msg = ActuatorState()
+        self._msg.header.frame_id = str(self._cfg['frame_id'])
+        if self._cfg['clock_mode'] == 'lockstep':
+            self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
+            self._clock_msg = ClockMsg()
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(min(self._cfg['lockstep_timeout_s'] / 2, 0.01),
+                              self._on_lockstep_timer, clock=steady)
+            self._publish()
+        else:
+            self._clock_pub = None
+            self.create_timer(self._dt, self._on_realtime_timer)
+        self.get_logger().info(
+            f"plant_sim: {self._cfg['clock_mode']} at {1 / self._dt:.0f} Hz, "
+            f"x0 = {self._cfg['initial_position']} m, watchdog {self._cfg['watchdog_s']} s")
+
+    # ------------------------------------------------------------------ configuration
+    def _config_from(self, values: dict[str, Any]) -> dict[str, Any]:
+        """Validate a full parameter set; raise PlantError naming the offending value."""
+        mode = values['clock_mode']
+        if mode not in CLOCK_MODES:
+            raise PlantError(f'clock_mode = {mode!r} must be one of {CLOCK_MODES}')
+        for name, (_, rng, _) in NODE_PARAMS.items():
+            value = values[name]
+            if rng is not None and not (isinstance(value, (int, float))
+                                        and math.isfinite(value) and rng[0] <= value <= rng[1]):
+                raise PlantError(f'{name} = {value!r} is outside [{rng[0]}, {rng[1]}]')
+        params = PlantParams(**{n: float(values[f'plant.{n}']) for n in FIELD_NAMES}).validate()
+        if abs(values['initial_position']) > params.x_stop:
+            raise PlantError(f"initial_position = {values['initial_position']!r} m lies beyond "
+                             f'the end stops +-{params.x_stop} m')
+        sensor = SensorModel(**{n: float(values[f'noise.{n}']) for n in SENSOR_FIELDS})
+        dist = Disturbance(float(values['disturbance_time_s']),
+                           float(values['disturbance_force_n']))
+        return {**{k: values[k] for k in NODE_PARAMS}, 'params': params, 'sensor': sensor,
+                'disturbance': dist}
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = {p.name: p.value for p in self._parameters.values()}
+        values.update({p.name: p.value for p in params})
+        for fixed in ('clock_mode', 'rate_hz'):
+            if values[fixed] != self._cfg[fixed]:
+                return SetParametersResult(successful=False,
+                                           reason=f'{fixed} cannot change while running')
+        try:
+            cfg = self._config_from(values)
+        except (PlantError, TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self._apply_config(cfg, reset=False)
+        return SetParametersResult(successful=True)
+
+    def _apply_config(self, cfg: dict[str, Any], *, reset: bool) -> None:
+        """Switch to a validated config; keeps the state and time unless ``reset``."""
+        self._cfg = cfg
+        self._dt = 1.0 / float(cfg['rate_hz'])
+        self._dt_ns = round(self._dt * 1e9)
+        if reset:
+            self._stepper = PlantStepper(cfg['params'], dt=self._dt)
+            self._stepper.reset(initial_state(cfg['params'], float(cfg['initial_position'])))
+            self._t_ns = 0
+            self._u = 0.0
+            self._last_valid_ns = 0
+            self._refused = False
+            self._watchdog = False
+            self._awaiting_ns = 0
+            self._wait_start = time.monotonic()
+            self._rng = np.random.default_rng(int(cfg['noise_seed']))
+            self.watchdog_events = 0
+            self.refused_commands = 0
+        else:
+            state = self._stepper.state
+            self._stepper = PlantStepper(cfg['params'], dt=self._dt)
+            self._stepper.reset(state)
+        self._noisy = any(getattr(cfg['sensor'], n) > 0 for n in SENSOR_FIELDS)
+
+    # ------------------------------------------------------------------ commands
+    def _on_command(self, msg: ValveCommand) -> None:
+        u = msg.voltage
+        u_max = self._cfg['params'].u_max
+        if not math.isfinite(u) or abs(u) > u_max:
+            self.refused_commands += 1
+            self._refused = True
+            self._u = 0.0
+            self.get_logger().warn(f'refused valve command {u!r} V (|u| must be <= {u_max} V '
+                                   'and finite): valve closed (0 V)', throttle_duration_sec=1.0)
+        else:
+            self._refused = False
+            self._u = u
+            self._last_valid_ns = self._t_ns
+        if self._clock_pub is not None:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp == self._t_ns:
+                self._advance()
+
+    def _command_in_force(self) -> float:
+        """The voltage applied over the next period, after the watchdog rule."""
+        late = self._t_ns - self._last_valid_ns > round(self._cfg['watchdog_s'] * 1e9)
+        if late and not self._watchdog:
+            self.watchdog_events += 1
+            self.get_logger().warn(
+                f"no valid valve command for {self._cfg['watchdog_s']} s: valve closed (0 V)",
+                throttle_duration_sec=1.0)
+        self._watchdog = late
+        return 0.0 if (late or self._refused) else self._u
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self) -> None:
+        u = self._command_in_force()
+        fd = float(self._cfg['disturbance'].force_at(self._t_ns * 1e-9))
+        self._stepper.step(u, fd)
+        self._t_ns += self._dt_ns
+        self._fd = fd
+        self._publish()
+
+    def _publish(self, now_ns: int | None = None) -> None:
+        s = self._stepper.state
+        if self._noisy:
+            s = self._cfg['sensor'].apply(s, self._rng)
+        m = self._msg
+        if self._clock_pub is not None:
+            stamp = _stamp(self._t_ns)
+            self._clock_msg.clock = stamp
+            self._clock_pub.publish(self._clock_msg)
+        else:
+            stamp = self.get_clock().now().to_msg() if now_ns is None else _stamp(now_ns)
+        m.header.stamp = stamp
+        m.position, m.velocity = float(s[X]), float(s[V])
+        m.pressure_1, m.pressure_2, m.spool_position = float(s[P1]), float(s[P2]), float(s[XV])
+        m.supply_pressure = self._cfg['params'].Ps
+        m.disturbance_force = float(self._cfg['disturbance'].force_at(self._t_ns * 1e-9))
+        status = ActuatorState.STATUS_WATCHDOG if self._watchdog else 0
+        status |= ActuatorState.STATUS_COMMAND_REFUSED if self._refused else 0
+        if abs(s[X]) >= self._cfg['params'].x_stop - 1e-12:
+            status |= ActuatorState.STATUS_END_STOP
+        m.status = status
+        self._state_pub.publish(m)
+        self._awaiting_ns = self._t_ns
+        self._wait_start = time.monotonic()
+
+    def _on_realtime_timer(self) -> None:
+        self._advance()
+
+    def _on_lockstep_timer(self) -> None:
+        if time.monotonic() - self._wait_start >= self._cfg['lockstep_timeout_s']:
+            self._advance()
+
+    # ------------------------------------------------------------------ reset service
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        x0 = initial_state(self._cfg['params'], float(self._cfg['initial_position']))
+        self._stepper.reset(x0)
+        self._u = 0.0
+        self._last_valid_ns = self._t_ns
+        self._refused = False
+        self._watchdog = False
+        response.success = True
+        response.message = (f"reset to x = {self._cfg['initial_position']} m at rest, "
+                            f'P1 = P2 = {self._cfg["params"].P0:.0f} Pa, valve closed')
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run pneu_plant_sim plant_sim``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantSimNode()
+        # EventsExecutor halves the per-message overhead of rclpy here; PNEU_EXECUTOR=single
+        # falls back to the standard one. spin_once in a loop: spin() of the experimental
+        # executor was seen to hang on this build.
+        single = os.environ.get('PNEU_EXECUTOR') == 'single'
+        executor = SingleThreadedExecutor() if single else EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except PlantError as err:
+        print(f'plant_sim: error: {err}', flush=True)
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
+
+
+__all__ = ['PlantSimNode', 'main', 'N_STATE']
