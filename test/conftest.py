@@ -36,3 +36,15 @@ def spawn(tmp_path: Path) -> Iterator[object]:
         yield group
     finally:
         group.stop_all()
+
+
+@pytest.fixture
+def probe() -> Iterator[object]:
+    """An rclpy node in this process (background spinning) on the test's domain."""
+    from ros_harness import GraphProbe
+
+    p = GraphProbe()
+    try:
+        yield p
+    finally:
+        p.close()

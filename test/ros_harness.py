@@ -96,3 +96,56 @@ class ProcessGroup:
         deadline = time.monotonic() + 5.0
         while time.monotonic() < deadline and any(p.poll() is None for _, p in self.procs):
             time.sleep(0.05)
+
+
+class GraphProbe:
+    """An in-process rclpy node spinning in a background thread, for tests to poke a graph.
+
+    ``probe.node`` is the rclpy node; create publishers/subscriptions on it, then use
+    :meth:`wait_until` to block on a condition. Close with :meth:`close`.
+    """
+
+    def __init__(self, name: str = 'probe', namespace: str = '/') -> None:
+        import threading
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = Node(name, namespace=namespace)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self.node)
+        self._run = True
+
+        def spin() -> None:
+            while self._run and rclpy.ok():
+                self._executor.spin_once(timeout_sec=0.02)
+
+        self._thread = threading.Thread(target=spin, daemon=True)
+        self._thread.start()
+
+    def wait_until(self, predicate, timeout_s: float, what: str = 'condition') -> None:
+        """Poll ``predicate()`` until true; AssertionError naming ``what`` on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.01)
+        raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+
+    def call(self, client, request, timeout_s: float = 5.0):
+        """Call a service and wait for the response."""
+        assert client.wait_for_service(timeout_sec=timeout_s), f'{client.srv_name} not up'
+        future = client.call_async(request)
+        self.wait_until(future.done, timeout_s, f'response of {client.srv_name}')
+        return future.result()
+
+    def close(self) -> None:
+        import rclpy
+
+        self._run = False
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown()

@@ -18,6 +18,7 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
+from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from rosbags.typesys.store import Typestore
@@ -182,26 +183,75 @@ class BagMessages:
     topics: dict[str, list[tuple[int, Any]]]
 
 
+def _reason(err: BaseException) -> str:
+    """One line of text for an exception from a library (rosbags, sqlite, yaml)."""
+    text = ' '.join(str(err).split())
+    return text or type(err).__name__
+
+
 def _check_bag_path(path: Path) -> None:
-    if path.name.endswith(INCOMPLETE_SUFFIX):
+    """Refuse what cannot be a complete bag before rosbags sees it.
+
+    A bag is a directory with ``metadata.yaml``; rosbags also opens a single ``.mcap`` or
+    ``.db3`` storage file, which is allowed unless it lies inside an interrupted recording.
+    """
+    if path.name.endswith(INCOMPLETE_SUFFIX) or (
+        path.is_file() and path.parent.name.endswith(INCOMPLETE_SUFFIX)
+    ):
         msg = f'bag {str(path)!r} is an interrupted recording (marked incomplete)'
         raise BagError(msg)
     if not path.exists():
         msg = f'bag {str(path)!r} does not exist'
         raise BagError(msg)
     if path.is_dir() and not (path / 'metadata.yaml').exists():
-        msg = f'bag {str(path)!r} has no metadata.yaml: not a rosbag2 bag, or its recording was interrupted'
+        if not any(path.iterdir()):
+            msg = f'bag {str(path)!r} is an empty folder, not a rosbag2 bag'
+        else:
+            msg = (f'bag {str(path)!r} has no metadata.yaml: not a rosbag2 bag, '
+                   'or its recording was interrupted')
         raise BagError(msg)
 
 
-def _namespaces(topics: Sequence[str]) -> dict[str, dict[str, str]]:
-    """Group ``/ns/.../name`` topics by namespace for the episode topic names."""
-    found: dict[str, dict[str, str]] = {}
-    for topic in topics:
-        match = re.fullmatch(r'(.*)/([^/]+)', topic)
-        if match and match.group(2) in TOPIC_TYPES:
-            found.setdefault(match.group(1), {})[match.group(2)] = topic
+def _normalize_namespace(namespace: str) -> str:
+    """``'axis1'``, ``'/axis1/'`` -> ``'/axis1'``; ``''`` and ``'/'`` -> ``''`` (root)."""
+    inner = namespace.strip('/')
+    return f'/{inner}' if inner else ''
+
+
+def _namespaces(connections: Sequence[Any]) -> dict[str, dict[str, list[Any]]]:
+    """Group the connections ``<ns>/<name>`` of episode topics of the right type by namespace.
+
+    Returns namespace -> relative topic name -> connections (a recording may hold several
+    connections of one topic, e.g. after a publisher restarted).
+    """
+    found: dict[str, dict[str, list[Any]]] = {}
+    for conn in connections:
+        match = re.fullmatch(r'(.*)/([^/]+)', conn.topic)
+        if match and TOPIC_TYPES.get(match.group(2)) == conn.msgtype:
+            found.setdefault(match.group(1), {}).setdefault(match.group(2), []).append(conn)
     return found
+
+
+def _check_definition(path: Path, conn: Any, bag_store: Typestore, store: Typestore) -> None:
+    """Refuse a connection whose message definition differs from ``pneu_msgs``' own.
+
+    The bag's definition is judged by the RIHS01 hash of the definition embedded in the bag
+    (mcap schema or sqlite3 ``message_definitions``) and by the recorded
+    ``type_description_hash``, whichever the bag has. A bag with neither is read with
+    ``pneu_msgs``' definitions.
+    """
+    ours = store.hash_rihs01(conn.msgtype)
+    theirs: list[str] = []
+    if conn.msgdef.format != MessageDefinitionFormat.NONE:
+        theirs.append(bag_store.hash_rihs01(conn.msgtype))
+    digest = getattr(conn, 'digest', '') or ''
+    if digest.startswith('RIHS01_'):
+        theirs.append(digest)
+    for hash_ in theirs:
+        if hash_ != ours:
+            msg = (f'bag {str(path)!r}: {conn.msgtype!r} on {conn.topic!r} has a different '
+                   f'message definition ({hash_} != {ours} of pneu_msgs)')
+            raise BagError(msg)
 
 
 def read_messages(
@@ -209,11 +259,23 @@ def read_messages(
 ) -> BagMessages:
     """Read the episode topics of a bag (ours or ``ros2 bag record``'s, mcap or sqlite3).
 
+    Parameters
+    ----------
+    path : Path or str
+        Bag directory (or a single ``.mcap``/``.db3`` storage file).
+    namespace : str, optional
+        Namespace of the episode topics, e.g. ``'/axis1'`` (``'axis1'`` is accepted; ``''`` or
+        ``'/'`` is the root). Default: the only namespace holding episode topics.
+    typestore : Typestore, optional
+        Store with ``pneu_msgs`` registered (:func:`pneu_typestore` by default).
+
     Raises
     ------
     BagError
-        For a missing, truncated or foreign bag, a bag without our topics, several namespaces
-        and none chosen, or a message definition that differs from ``pneu_msgs``' own.
+        For a missing, empty, incomplete, truncated or foreign bag, a bag without our topics,
+        several namespaces and none chosen, or a message definition that differs from
+        ``pneu_msgs``' own. Every message names the bag with ``!r``; rosbags may only notice
+        damage while iterating, which is translated too.
     """
     from rosbags.highlevel import AnyReader
 
@@ -224,46 +286,40 @@ def read_messages(
         reader = AnyReader([path], default_typestore=store)
         reader.open()
     except Exception as err:  # rosbags raises several classes for broken files
-        msg = f'cannot open bag {str(path)!r}: {err}'
+        msg = f'cannot open bag {str(path)!r} (truncated or corrupt?): {_reason(err)}'
         raise BagError(msg) from err
     try:
-        groups = _namespaces([c.topic for c in reader.connections])
+        groups = _namespaces(reader.connections)
         if namespace is None:
             if not groups:
-                have = sorted({c.topic for c in reader.connections})
-                msg = f'bag {str(path)!r} has none of the topics {sorted(TOPIC_TYPES)} (it has {have})'
+                have = sorted({f'{c.topic} [{c.msgtype}]' for c in reader.connections})
+                msg = (f'bag {str(path)!r} has none of the topics {sorted(TOPIC_TYPES)} '
+                       f'with their pneu_msgs types (it has {have})')
                 raise BagError(msg)
             if len(groups) > 1:
-                msg = f'bag {str(path)!r} holds several axes {sorted(groups)}: choose a namespace'
+                msg = (f'bag {str(path)!r} holds several axes {sorted(groups)}: '
+                       'choose a namespace')
                 raise BagError(msg)
             namespace = next(iter(groups))
-        namespace = namespace.rstrip('/')
+        namespace = _normalize_namespace(namespace)
         if namespace not in groups:
-            msg = f'bag {str(path)!r} has no episode topics in namespace {namespace!r}'
+            msg = (f'bag {str(path)!r} has no episode topics in namespace {namespace!r} '
+                   f'(namespaces found: {sorted(groups)})')
             raise BagError(msg)
-        wanted = {}
-        for conn in reader.connections:
-            name = conn.topic.rsplit('/', 1)[-1]
-            if groups[namespace].get(name) != conn.topic:
-                continue
-            if conn.msgtype != TOPIC_TYPES[name]:
-                msg = f'bag {str(path)!r}: topic {conn.topic!r} has type {conn.msgtype!r}, expected {TOPIC_TYPES[name]!r}'
-                raise BagError(msg)
-            ours = store.hash_rihs01(conn.msgtype)
-            theirs = getattr(conn, 'digest', '') or ''
-            if theirs.startswith('RIHS01_') and theirs != ours:
-                msg = f'bag {str(path)!r}: {conn.msgtype!r} on {conn.topic!r} has a different message definition ({theirs} != {ours} of pneu_msgs)'
-                raise BagError(msg)
-            wanted[conn.id] = (name, conn)
+        wanted: dict[int, str] = {}
+        conns = []
+        for name, group in groups[namespace].items():
+            for conn in group:
+                _check_definition(path, conn, reader.typestore, store)
+                wanted[conn.id] = name
+                conns.append(conn)
         topics: dict[str, list[tuple[int, Any]]] = {name: [] for name in TOPIC_TYPES}
-        conns = [c for _, c in wanted.values()]
         for conn, log_ns, raw in reader.messages(connections=conns):
-            name = wanted[conn.id][0]
-            topics[name].append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
+            topics[wanted[conn.id]].append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
     except BagError:
         raise
     except Exception as err:
-        msg = f'bag {str(path)!r} is unreadable (truncated or corrupt?): {err}'
+        msg = f'bag {str(path)!r} is unreadable (truncated or corrupt?): {_reason(err)}'
         raise BagError(msg) from err
     finally:
         reader.close()
@@ -293,7 +349,9 @@ def messages_to_trace(bag: BagMessages) -> Trace:
     idx = np.searchsorted(sp_log, log_s, side='right') - 1
     keep = idx >= 0
     cmd_by_stamp = {stamp_ns(m.header): m.voltage for _, m in bag.topics['valve_command']}
-    sat_by_stamp = {stamp_ns(m.header): bool(m.saturated) for _, m in bag.topics['controller_state']}
+    sat_by_stamp = {
+        stamp_ns(m.header): bool(m.saturated) for _, m in bag.topics['controller_state']
+    }
     order = np.argsort(t[keep], kind='stable')
     t_k = t[keep][order]
     # drop repeated stamps (a re-published state) so that time is strictly increasing
@@ -322,12 +380,19 @@ def read_trace(path: Path | str, *, namespace: str | None = None) -> Trace:
 
 
 def iter_bags(paths: Sequence[Path | str]) -> Iterator[Path]:
-    """Expand arguments to bag directories (a folder of bags gives each bag inside it)."""
+    """Expand arguments to bag paths (a folder of bags gives each bag inside it).
+
+    A folder that is not itself a bag but holds bags (subfolders with ``metadata.yaml``) gives
+    those bags and also its interrupted recordings (``*.incomplete`` subfolders), in name
+    order, so that a reader reports them instead of silently skipping them. Any other argument
+    is given as is (and refused later by :func:`read_messages` if it is not a bag).
+    """
     for raw in paths:
         path = Path(raw)
         if path.is_dir() and not (path / 'metadata.yaml').exists():
-            inner = sorted(p.parent for p in path.glob('*/metadata.yaml'))
+            inner = {p.parent for p in path.glob('*/metadata.yaml')}
+            inner.update(p for p in path.glob('*' + INCOMPLETE_SUFFIX) if p.is_dir())
             if inner:
-                yield from inner
+                yield from sorted(inner)
                 continue
         yield path

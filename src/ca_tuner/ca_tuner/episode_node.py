@@ -174,10 +174,10 @@ class EpisodeRunner(Node):
             time.sleep(0.01)
         raise TunerError(f'axis did not come to rest within {settle_timeout_s} s')
 
-    def publish_setpoint(self, position: float) -> None:
-        """Publish a setpoint stamped with the node's clock."""
+    def publish_setpoint(self, position: float, stamp: Any = None) -> None:
+        """Publish a setpoint stamped ``stamp`` (default: the node's clock)."""
         msg = PositionSetpoint(position=float(position))
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self.get_clock().now().to_msg() if stamp is None else stamp
         self._sp_pub.publish(msg)
         with self._lock:
             self._record('setpoint', msg)
@@ -185,10 +185,11 @@ class EpisodeRunner(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _record(self, topic: str, msg: Any) -> None:
+        # log time = the message's source stamp: exact in lockstep, where /clock is coarse
         with self._lock:
             if self._bag is not None:
-                self._bag.write_cdr(topic, serialize_message(msg),
-                                    self.get_clock().now().nanoseconds)
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                self._bag.write_cdr(topic, serialize_message(msg), stamp)
 
     def _on_diag(self, msg: ControllerState) -> None:
         self._record('controller_state', msg)
@@ -214,7 +215,7 @@ class EpisodeRunner(Node):
             self._t_last = t
             r = self._profile(t)
             if r != self._last_r:
-                self.publish_setpoint(r)
+                self.publish_setpoint(r, msg.header.stamp)
             lim = self._limits
             if not (math.isfinite(msg.position) and abs(r - msg.position)
                     <= abs(self._step_size) + lim.max_error_m):

@@ -54,6 +54,9 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
     'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
     'noise_seed': (0, (0, 2**31 - 1), 'seed of the sensor noise'),
     'frame_id': ('axis', None, 'frame_id of the published states'),
+    'clock_period_s': (0.01, (0.0, 1.0),
+                       'lockstep: publish /clock at most this often in sim time [s] (0: every '
+                       'step); stamps stay exact, only sim-time timers and clocks get coarser'),
 }
 SENSOR_FIELDS = tuple(SensorModel.__dataclass_fields__)
 CLOCK_MODES = ('realtime', 'lockstep')
@@ -155,6 +158,7 @@ class PlantSimNode(Node):
             self._stepper = PlantStepper(cfg['params'], dt=self._dt)
             self._stepper.reset(initial_state(cfg['params'], float(cfg['initial_position'])))
             self._t_ns = 0
+            self._next_clock_ns = 0
             self._u = 0.0
             self._last_valid_ns = 0
             self._refused = False
@@ -216,8 +220,10 @@ class PlantSimNode(Node):
         m = self._msg
         if self._clock_pub is not None:
             stamp = _stamp(self._t_ns)
-            self._clock_msg.clock = stamp
-            self._clock_pub.publish(self._clock_msg)
+            if self._t_ns >= self._next_clock_ns:
+                self._clock_msg.clock = stamp
+                self._clock_pub.publish(self._clock_msg)
+                self._next_clock_ns = self._t_ns + round(self._cfg['clock_period_s'] * 1e9)
         else:
             stamp = self.get_clock().now().to_msg() if now_ns is None else _stamp(now_ns)
         m.header.stamp = stamp

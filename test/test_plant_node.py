@@ -1,0 +1,125 @@
+"""plant_sim as a process over ROS: lockstep determinism, watchdog, refusals, reset, params."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pneu_msgs.msg import ActuatorState, ValveCommand
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from std_srvs.srv import Trigger
+
+from pneu_plant_sim.integrate import PlantStepper
+from pneu_plant_sim.model import initial_state
+from pneu_plant_sim.params import PlantParams
+
+DT_NS = 1_000_000
+
+
+def script(k: int, k0: int) -> float:
+    """The scripted valve voltage for state k: 0 V until k0 (while the graph connects)."""
+    if k < k0:
+        return 0.0
+    return 3.0 * math.sin(2 * math.pi * (k - k0) / 80.0) + (2.0 if (k // 50) % 2 else -1.0)
+
+
+def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
+    """In lockstep, the published states equal PlantStepper fed the same commands."""
+    spawn.start('pneu_plant_sim', 'plant_sim',
+                ['--ros-args', '-p', 'clock_mode:=lockstep', '-p', 'initial_position:=0.02'],
+                label='plant')
+    node = probe.node
+    states: dict[int, np.ndarray] = {}
+    pub = node.create_publisher(ValveCommand, 'valve_command', 10)
+    start: list[int] = []  # the script starts 5 steps after the plant has matched us
+
+    def on_state(msg: ActuatorState) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        k = stamp // DT_NS
+        states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
+                              msg.spool_position])
+        if not start and pub.get_subscription_count() > 0:
+            start.append(k + 5)
+        cmd = ValveCommand(voltage=script(k, start[0]) if start else 0.0)
+        cmd.header = msg.header
+        pub.publish(cmd)
+
+    node.create_subscription(ActuatorState, 'state', on_state, QoSProfile(depth=100))
+    probe.wait_until(lambda: bool(start), 30.0, 'the plant to match the command publisher')
+    k0 = start[0]
+    n_steps = k0 + 400
+    probe.wait_until(lambda: max(states, default=0) >= n_steps, 60.0, f'{n_steps} states')
+    params = PlantParams.nominal()
+    stepper = PlantStepper(params)
+    stepper.reset(initial_state(params, 0.02))
+    expected = {0: stepper.state}
+    for k in range(1, n_steps + 1):
+        expected[k] = stepper.step(script(k - 1, k0))
+    for k in range(k0, n_steps + 1):
+        assert k in states, f'state {k} missing'
+        np.testing.assert_allclose(states[k], expected[k], rtol=1e-12, atol=1e-12,
+                                   err_msg=f'state {k}')
+    moved = max(abs(states[k][0] - 0.02) for k in range(k0, n_steps + 1))
+    assert moved > 1e-3, 'the scripted commands did not move the piston'
+
+
+def test_watchdog_and_refused_commands_close_the_valve(spawn, probe) -> None:
+    """No command: watchdog bit set, spool closes; NaN and out-of-range commands are refused."""
+    spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=realtime'],
+                label='plant')
+    node = probe.node
+    last: list[ActuatorState] = []
+    node.create_subscription(ActuatorState, 'state', lambda m: last.append(m),
+                             qos_profile_sensor_data)
+    probe.wait_until(lambda: len(last) > 50, 20.0, 'states')
+    probe.wait_until(lambda: last[-1].status & ActuatorState.STATUS_WATCHDOG, 5.0, 'watchdog')
+    assert abs(last[-1].spool_position) < 1e-12
+    pub = node.create_publisher(ValveCommand, 'valve_command', qos_profile_sensor_data)
+    probe.wait_until(lambda: pub.get_subscription_count() > 0, 10.0, 'plant subscription')
+    for bad in (float('nan'), float('inf'), 25.0):
+        last.clear()
+        for _ in range(20):
+            pub.publish(ValveCommand(voltage=bad))
+        probe.wait_until(lambda: any(m.status & ActuatorState.STATUS_COMMAND_REFUSED
+                                     for m in last), 5.0, f'refusal of {bad}')
+        assert all(abs(m.spool_position) < 1e-12 for m in last)
+    # a valid command stream opens the valve and clears both bits
+    def good() -> bool:
+        pub.publish(ValveCommand(voltage=2.0))
+        return bool(last) and last[-1].status == 0 and last[-1].spool_position > 1e-5
+    probe.wait_until(good, 5.0, 'valve opening on valid commands')
+    assert 'refused valve command' in spawn.log('plant')
+    assert 'no valid valve command' in spawn.log('plant')
+
+
+def test_reset_service_and_parameter_refusal(spawn, probe) -> None:
+    """~/reset restores the initial state; invalid parameters are refused with a reason."""
+    spawn.start('pneu_plant_sim', 'plant_sim',
+                ['--ros-args', '-p', 'clock_mode:=realtime', '-p', 'initial_position:=-0.05'],
+                label='plant')
+    node = probe.node
+    last: list[ActuatorState] = []
+    node.create_subscription(ActuatorState, 'state', lambda m: last.append(m),
+                             qos_profile_sensor_data)
+    probe.wait_until(lambda: len(last) > 10, 20.0, 'states')
+    assert last[-1].position == pytest.approx(-0.05)
+    setp = node.create_client(SetParameters, '/plant_sim/set_parameters')
+    cases = [('plant.M', -1.0), ('plant.M', float('nan')), ('initial_position', 0.3),
+             ('clock_mode', 'warp'), ('plant.Ps', 5.0e4)]
+    for name, value in cases:
+        req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        res = probe.call(setp, req).results[0]
+        assert not res.successful, (name, value)
+        assert res.reason, (name, value)
+    req = SetParameters.Request(parameters=[
+        Parameter('initial_position', value=0.04).to_parameter_msg()])
+    assert probe.call(setp, req).results[0].successful
+    res = probe.call(node.create_client(Trigger, '/plant_sim/reset'), Trigger.Request())
+    assert res.success and '0.04' in res.message
+    last.clear()
+    probe.wait_until(lambda: len(last) > 5, 5.0, 'states after reset')
+    assert last[-1].position == pytest.approx(0.04)
+    assert last[-1].pressure_1 == pytest.approx(PlantParams.nominal().P0)
