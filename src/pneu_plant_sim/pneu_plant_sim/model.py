@@ -1,0 +1,382 @@
+"""Nonlinear pneumatic servo actuator model: paper eqs (1)-(6), corrected (DESIGN section 2).
+
+State ``x = [x, v, P1, P2, xv]`` (indices ``X, V, P1, P2, XV``): piston position [m] from mid
+stroke (positive extends chamber 1), velocity [m/s], absolute chamber pressures [Pa abs], spool
+position [m]. Inputs: valve voltage ``u`` [V], disturbance force ``fd`` [N] (opposes positive x).
+
+Equations (``m1'``, ``m2'`` are mass flows *into* the chambers)::
+
+    x'  = v                                                         (1)
+    v'  = (A (P1 - P2) - b v - fd) / M                              (2)
+    P1' = (gamma R T m1' - alpha gamma P1 dV1/dt) / V1              (3, corrected)
+    P2' = (gamma R T m2' - alpha gamma P2 dV2/dt) / V2              (4, corrected)
+    xv' = (kv sat(u) - xv) / tau_v                                  (5)
+    V1 = max(V10 + A x, V_dead),  V2 = max(V20 - A x, V_dead)
+
+with ``dV1/dt = A v`` and ``dV2/dt = -A v`` off the floor and 0 on it (the work term is the
+work actually done on the gas, so energy stays consistent with the floored volume).
+
+Valve (critical centre, four metering edges, each opened by ``x_leak`` when ``x_leak > 0``)::
+
+    m1' = q(Ps, P1, max(xv, 0) + x_leak) - q(P1, Patm, max(-xv, 0) + x_leak)
+    m2' = q(Ps, P2, max(-xv, 0) + x_leak) - q(P2, Patm, max(xv, 0) + x_leak)
+
+with ``q`` the Sanville flow of eq (6) (:func:`mass_flow`). The voltage is saturated to
+``+-u_max`` and the spool to ``+-kv u_max`` (its stroke); the disturbance to ``+-FD_MAX``.
+
+End stops at ``+-x_stop``: a perfectly inelastic contact. In :func:`rhs` a piston at (or past)
+a stop cannot move further into it (velocity into the stop counts as zero, and an acceleration
+into the stop is zero while it rests there); :func:`project`, applied by the integrator after
+every substep, clamps the position to the stroke and zeroes a velocity into the stop. Pulling
+away from the stop is free.
+
+Pressures are kept in ``[Patm, Ps]`` the same way: an ideal relief to supply and to atmosphere
+(check valves). In :func:`rhs` a chamber at ``Ps`` (``Patm``) whose pressure would rise (fall)
+further has a zero pressure derivative (this is reached when a chamber connected to supply is
+compressed by the moving piston, where the real pressure would exceed supply by a few kPa), and
+:func:`project` clamps the pressures after each substep; with the saturations this makes every
+finite input sequence give a finite state.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Union
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .params import ParamArrays, PlantParams
+
+    ParamsLike = Union[PlantParams, ParamArrays]
+
+__all__ = [
+    'FD_MAX',
+    'N_STATE',
+    'P1',
+    'P2',
+    'V',
+    'X',
+    'XV',
+    'c1_constant',
+    'chamber_flows',
+    'chamber_volumes',
+    'derived_constants',
+    'flow_ratio_factor',
+    'flow_stiffness_bound',
+    'initial_state',
+    'mass_flow',
+    'regularization_coefficients',
+    'project',
+    'rhs',
+]
+
+#: State index: piston position [m].
+X = 0
+#: State index: piston velocity [m/s].
+V = 1
+#: State index: chamber 1 pressure [Pa abs].
+P1 = 2
+#: State index: chamber 2 pressure [Pa abs].
+P2 = 3
+#: State index: spool position [m].
+XV = 4
+#: Number of states.
+N_STATE = 5
+
+#: Disturbance forces are saturated to +-FD_MAX [N] (far beyond any physical load here), so that
+#: no finite input overflows the integrator.
+FD_MAX = 1.0e5
+
+# Layout of the derived-constant rows used by the fast integrator (see derived_constants).
+D_INV_M, D_B, D_A, D_GRT, D_AG, D_KV, D_INV_TAU, D_PS, D_PATM, D_UMAX = range(10)
+D_CQ, D_PCR, D_INV_1MPCR, D_RLIN, D_SLOPE, D_V10, D_V20, D_VDEAD, D_XSTOP = range(10, 19)
+D_XLEAK, D_XVMAX, D_QC = 19, 20, 21
+N_DERIVED = 22
+
+
+def c1_constant(gamma: float, R: float) -> float:
+    """Sanville's constant ``C1 = sqrt(gamma/R (2/(gamma+1))^((gamma+1)/(gamma-1)))`` (eq 6).
+
+    Units [sqrt(K) s / m]; 0.040418 for air (gamma 1.4, R 287).
+
+    Examples
+    --------
+    >>> round(c1_constant(1.4, 287.0), 6)
+    0.040418
+    """
+    return math.sqrt(gamma / R * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (gamma - 1.0)))
+
+
+def regularization_coefficients(pcr: np.ndarray | float, lin_width: np.ndarray | float
+                                ) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients ``(a, c)`` of the regularized region ``phi = a z + c z^2``, ``z = 1 - r``.
+
+    Chosen so that ``phi`` and its slope match eq (6) at ``r_lin = 1 - lin_width`` (a C1 joint):
+    ``a = 2 phi_l / w - t_l``, ``c = (t_l w - phi_l) / w^2`` with ``w = lin_width``,
+    ``phi_l = phi(r_lin)`` and ``t_l = -dphi/dr (r_lin) = s_l / ((1 - Pcr) sqrt(1 - s_l^2))``.
+    ``a`` is the (finite) slope ``-dphi/dr`` at ``r = 1``: 23.7 at Pcr 0.2, width 0.01.
+    """
+    pcr = np.asarray(pcr, dtype=np.float64)
+    w = np.asarray(lin_width, dtype=np.float64)
+    s_l = (1.0 - w - pcr) / (1.0 - pcr)
+    phi_l = np.sqrt(1.0 - s_l * s_l)
+    t_l = s_l / ((1.0 - pcr) * phi_l)
+    return 2.0 * phi_l / w - t_l, (t_l * w - phi_l) / (w * w)
+
+
+def flow_ratio_factor(r: np.ndarray | float, pcr: np.ndarray | float,
+                      lin_width: np.ndarray | float) -> np.ndarray:
+    """Pressure-ratio factor ``phi(r)`` of eq (6), regularized near ``r = 1`` [-].
+
+    ``phi = 1`` for ``r <= Pcr`` (choked), ``sqrt(1 - ((r - Pcr)/(1 - Pcr))^2)`` for
+    ``Pcr < r < r_lin`` (subsonic, Sanville), and ``a z + c z^2`` with ``z = 1 - r`` for
+    ``r_lin <= r <= 1``, ``r_lin = 1 - lin_width`` (see :func:`regularization_coefficients`);
+    0 for ``r > 1``. The regularized piece joins the curve with equal value and slope at
+    ``r_lin`` and reaches zero flow at ``r = 1`` with the finite slope ``a`` (the exact curve has
+    an infinite slope there, which makes a fixed-step integrator chatter). It is monotone and
+    nearly linear (``dphi/dz`` falls from ``a`` to the curve's slope across the region).
+
+    Parameters
+    ----------
+    r : array_like
+        Downstream over upstream pressure ``Pd / Pu`` [-], ``r >= 0``.
+    pcr : array_like
+        Critical pressure ratio [-].
+    lin_width : array_like
+        Width of the regularized region [-], ``0 < lin_width < 1 - pcr``.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    one_m = 1.0 - pcr
+    r_lin = 1.0 - np.asarray(lin_width, dtype=np.float64)
+    qa, qc = regularization_coefficients(pcr, lin_width)
+    s = np.clip((r - pcr) / one_m, 0.0, 1.0)
+    sub = np.sqrt(np.maximum(1.0 - s * s, 0.0))
+    z = np.clip(1.0 - r, 0.0, None)
+    reg = z * (qa + qc * z)
+    return np.asarray(np.where(r <= pcr, 1.0, np.where(r < r_lin, sub, reg)))
+
+
+def mass_flow(pu: np.ndarray | float, pd: np.ndarray | float, xv: np.ndarray | float,
+              params: ParamsLike) -> np.ndarray:
+    """Mass flow from port ``u`` to port ``d`` through an opening ``xv`` [kg/s] (eq 6).
+
+    ``q = C1 Kf xv Pu phi(Pd/Pu) / sqrt(T)`` for ``Pu >= Pd``; for ``Pd > Pu`` the flow reverses
+    (``q(Pu, Pd) = -q(Pd, Pu)``), so the function is continuous through equal pressures.
+
+    Parameters
+    ----------
+    pu, pd : array_like
+        Pressures of the nominal upstream and downstream ports [Pa abs].
+    xv : array_like
+        Orifice opening [m]; negative values count as closed.
+    params : PlantParams or ParamArrays
+        Uses ``Kf, T, gamma, R, Pcr, lin_width``.
+    """
+    pu = np.asarray(pu, dtype=np.float64)
+    pd = np.asarray(pd, dtype=np.float64)
+    hi = np.maximum(np.maximum(pu, pd), 1.0)
+    lo = np.maximum(np.minimum(pu, pd), 0.0)
+    gamma = np.asarray(params.gamma, dtype=np.float64)
+    c1 = np.sqrt(gamma / params.R * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (gamma - 1.0)))
+    phi = flow_ratio_factor(lo / hi, params.Pcr, params.lin_width)
+    mag = c1 * params.Kf * np.maximum(xv, 0.0) * hi * phi / np.sqrt(params.T)
+    return np.asarray(np.where(pu >= pd, mag, -mag))
+
+
+def chamber_flows(p1: np.ndarray | float, p2: np.ndarray | float, xv: np.ndarray | float,
+                  params: ParamsLike) -> tuple[np.ndarray, np.ndarray]:
+    """Mass flows into chambers 1 and 2 [kg/s] for a spool position ``xv`` [m] (eq 6).
+
+    ``xv > 0`` connects chamber 1 to supply and chamber 2 to exhaust, ``xv < 0`` the reverse;
+    each of the four edges is also open by ``x_leak``. ``xv`` is limited to the spool stroke
+    ``+-kv u_max``.
+    """
+    xv_max = params.kv * params.u_max
+    xv = np.clip(xv, -xv_max, xv_max)
+    pos = np.maximum(xv, 0.0) + params.x_leak
+    neg = np.maximum(-xv, 0.0) + params.x_leak
+    m1 = mass_flow(params.Ps, p1, pos, params) - mass_flow(p1, params.Patm, neg, params)
+    m2 = mass_flow(params.Ps, p2, neg, params) - mass_flow(p2, params.Patm, pos, params)
+    return m1, m2
+
+
+def chamber_volumes(x: np.ndarray | float, params: ParamsLike
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Chamber volumes [m^3] and their derivatives with respect to x [m^2].
+
+    ``V1 = max(V10 + A x, V_dead)``, ``V2 = max(V20 - A x, V_dead)``; the derivative is
+    ``+A`` / ``-A`` off the floor and 0 on it. ``x`` is clamped to the stroke first.
+
+    Returns
+    -------
+    (V1, V2, dV1/dx, dV2/dx)
+    """
+    xc = np.clip(x, -params.x_stop, params.x_stop)
+    raw1 = params.V10 + params.A * xc
+    raw2 = params.V20 - params.A * xc
+    v1 = np.maximum(raw1, params.V_dead)
+    v2 = np.maximum(raw2, params.V_dead)
+    d1 = np.where(raw1 > params.V_dead, params.A, 0.0)
+    d2 = np.where(raw2 > params.V_dead, -params.A, 0.0)
+    return v1, v2, d1, d2
+
+
+def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
+        fd: np.ndarray | float = 0.0) -> np.ndarray:
+    """Time derivative of the state, corrected eqs (1)-(6) (numpy reference path).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (unused: the model is time invariant; kept for the ``f(t, x, u, params)``
+        convention).
+    x : ndarray, shape (5,) or (B, 5)
+        State ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``.
+    u : float or ndarray, shape (B,)
+        Valve voltage [V], saturated to ``+-u_max``.
+    params : PlantParams or ParamArrays
+        One parameter set, or B sets (then ``x`` is (B, 5) or broadcasts).
+    fd : float or ndarray, shape (B,)
+        Disturbance force [N], opposing positive x; saturated to ``+-FD_MAX``.
+
+    Returns
+    -------
+    ndarray, same shape as the broadcast state
+        ``[x', v', P1', P2', xv']``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    pos, vel, p1, p2, xv = (x[..., i] for i in range(N_STATE))
+    x_stop = params.x_stop
+    at_hi = pos >= x_stop
+    at_lo = pos <= -x_stop
+    v_eff = np.where(at_hi, np.minimum(vel, 0.0), np.where(at_lo, np.maximum(vel, 0.0), vel))
+    fd_c = np.clip(fd, -FD_MAX, FD_MAX)
+    force = params.A * (p1 - p2) - params.b * v_eff - fd_c
+    acc = force / params.M
+    blocked = ((at_hi & (v_eff == 0.0) & (acc > 0.0))
+               | (at_lo & (v_eff == 0.0) & (acc < 0.0)))
+    acc = np.where(blocked, 0.0, acc)
+
+    v1, v2, dv1, dv2 = chamber_volumes(pos, params)
+    m1, m2 = chamber_flows(p1, p2, xv, params)
+    grt = params.gamma * params.R * params.T
+    ag = params.alpha * params.gamma
+    dp1 = (grt * m1 - ag * p1 * dv1 * v_eff) / v1
+    dp2 = (grt * m2 - ag * p2 * dv2 * v_eff) / v2
+    # ideal relief at the pressure bounds: a chamber at Ps (Patm) cannot rise (fall) further
+    dp1 = np.where(((p1 >= params.Ps) & (dp1 > 0.0)) | ((p1 <= params.Patm) & (dp1 < 0.0)),
+                   0.0, dp1)
+    dp2 = np.where(((p2 >= params.Ps) & (dp2 > 0.0)) | ((p2 <= params.Patm) & (dp2 < 0.0)),
+                   0.0, dp2)
+
+    u_c = np.clip(u, -params.u_max, params.u_max)
+    dxv = (params.kv * u_c - xv) / params.tau_v
+    return np.stack(np.broadcast_arrays(v_eff, acc, dp1, dp2, dxv), axis=-1)
+
+
+def project(x: np.ndarray, params: ParamsLike) -> np.ndarray:
+    """Project a state onto the physical set (end stops, pressure bounds, spool stroke).
+
+    Position clamped to ``[-x_stop, x_stop]`` with the velocity into a stop set to zero;
+    pressures clamped to ``[Patm, Ps]``; spool clamped to ``+-kv u_max``. Returns a new array.
+    """
+    x = np.array(x, dtype=np.float64, copy=True)
+    pos = x[..., X]
+    vel = x[..., V]
+    hi = pos >= params.x_stop
+    lo = pos <= -params.x_stop
+    x[..., V] = np.where(hi, np.minimum(vel, 0.0), np.where(lo, np.maximum(vel, 0.0), vel))
+    x[..., X] = np.clip(pos, -params.x_stop, params.x_stop)
+    x[..., P1] = np.clip(x[..., P1], params.Patm, params.Ps)
+    x[..., P2] = np.clip(x[..., P2], params.Patm, params.Ps)
+    xv_max = params.kv * params.u_max
+    x[..., XV] = np.clip(x[..., XV], -xv_max, xv_max)
+    return x
+
+
+def initial_state(params: ParamsLike, position: float | np.ndarray | None = None) -> np.ndarray:
+    """State at rest, valve centred, both chambers at the null pressure ``P0``.
+
+    Parameters
+    ----------
+    params : PlantParams or ParamArrays
+    position : float or ndarray, optional
+        Piston position [m]; default ``params.x_init`` (0 at nominal).
+
+    Returns
+    -------
+    ndarray, shape (5,) for PlantParams, (B, 5) for ParamArrays
+    """
+    from .errors import PlantError
+
+    pos = params.x_init if position is None else position
+    pos_a = np.asarray(pos, dtype=np.float64)
+    if not np.all(np.isfinite(pos_a)) or np.any(np.abs(pos_a) > params.x_stop):
+        raise PlantError(f'position {pos!r} [m] is not within the end stops')
+    p0 = np.asarray(params.P0, dtype=np.float64)
+    shape = np.broadcast_shapes(pos_a.shape, p0.shape)
+    out = np.zeros(shape + (N_STATE,))
+    out[..., X] = pos_a
+    out[..., P1] = p0
+    out[..., P2] = p0
+    return out
+
+
+def derived_constants(params: ParamsLike) -> np.ndarray:
+    """Per-set constants of the fast (numba) integrator, shape (B, N_DERIVED) (or (1, ...)).
+
+    Row layout: the ``D_*`` indices of this module (1/M, b, A, gamma R T, alpha gamma, kv,
+    1/tau_v, Ps, Patm, u_max, C1 Kf / sqrt(T), Pcr, 1/(1 - Pcr), r_lin, a, V10, V20, V_dead,
+    x_stop, x_leak, kv u_max, c), with ``a, c`` from :func:`regularization_coefficients`.
+    """
+    gamma = np.atleast_1d(np.asarray(params.gamma, dtype=np.float64))
+    n = gamma.shape[0]
+
+    def col(v: object) -> np.ndarray:
+        return np.broadcast_to(np.asarray(v, dtype=np.float64), (n,))
+
+    c1 = np.sqrt(gamma / col(params.R)
+                 * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (gamma - 1.0)))
+    pcr = col(params.Pcr)
+    lw = col(params.lin_width)
+    r_lin = 1.0 - lw
+    qa, qc = regularization_coefficients(pcr, lw)
+    d = np.empty((n, N_DERIVED))
+    d[:, D_INV_M] = 1.0 / col(params.M)
+    d[:, D_B] = col(params.b)
+    d[:, D_A] = col(params.A)
+    d[:, D_GRT] = gamma * col(params.R) * col(params.T)
+    d[:, D_AG] = col(params.alpha) * gamma
+    d[:, D_KV] = col(params.kv)
+    d[:, D_INV_TAU] = 1.0 / col(params.tau_v)
+    d[:, D_PS] = col(params.Ps)
+    d[:, D_PATM] = col(params.Patm)
+    d[:, D_UMAX] = col(params.u_max)
+    d[:, D_CQ] = c1 * col(params.Kf) / np.sqrt(col(params.T))
+    d[:, D_PCR] = pcr
+    d[:, D_INV_1MPCR] = 1.0 / (1.0 - pcr)
+    d[:, D_RLIN] = r_lin
+    d[:, D_SLOPE] = qa
+    d[:, D_V10] = col(params.V10)
+    d[:, D_V20] = col(params.V20)
+    d[:, D_VDEAD] = col(params.V_dead)
+    d[:, D_XSTOP] = col(params.x_stop)
+    d[:, D_XLEAK] = col(params.x_leak)
+    d[:, D_XVMAX] = col(params.kv) * col(params.u_max)
+    d[:, D_QC] = qc
+    return np.ascontiguousarray(d)
+
+
+def flow_stiffness_bound(params: ParamsLike) -> np.ndarray:
+    """Upper bound of the pneumatic flow eigenvalue ``|dP'/dP|`` [1/s], per parameter set.
+
+    The slope of eq (6) with respect to a chamber pressure is largest at ``Pd/Pu = 1``, where
+    it is ``C1 Kf o a / sqrt(T)`` for an opening ``o`` (``a`` of
+    :func:`regularization_coefficients`); with the largest total opening of a chamber's two
+    edges, ``kv u_max + 2 x_leak``, and the smallest volume ``V_dead``:
+    ``gamma R T C1 Kf (kv u_max + 2 x_leak) a / (sqrt(T) V_dead)``. 2.63e4 1/s at nominal.
+    """
+    d = derived_constants(params)
+    return np.asarray(d[:, D_GRT] * d[:, D_CQ] * (d[:, D_XVMAX] + 2.0 * d[:, D_XLEAK])
+                      * d[:, D_SLOPE] / d[:, D_VDEAD])

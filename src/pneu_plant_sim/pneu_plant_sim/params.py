@@ -1,0 +1,458 @@
+"""Plant parameters of the pneumatic servo actuator (paper Table 1 plus the omitted values).
+
+Every quantity is in SI units: [kg], [m], [s], [Pa abs], [V], [K].
+
+Table 1 of the paper mixes two kinds of "ranges":
+
+* **parameters** of the plant, uncertain within a range: load mass ``M`` (1.81..2.01 kg),
+  viscous damping ``b`` (60..80 N s/m), valve time constant ``tau_v`` (3.6..5 ms) and the valve
+  flow gain ``Cf`` (8..13.6 kg/(s m)), which for a given supply and null pressure is the orifice
+  gain ``Kf`` scaled by ``Cf / 13.6``;
+* **operating-point quantities** that follow from where the piston is and what it carries, not
+  from the hardware: the chamber pressures ``P1`` (3.7..4.5 bar) and ``P2`` (2.3..3.7 bar) are the
+  pressures that balance a load force (``A (P1 - P2) = Fd``), the chamber volumes ``V1``, ``V2``
+  (1.32..3.96e-4 m^3) are ``V10 + A x`` and ``V20 - A x`` for a piston position
+  ``x`` in +-0.1245 m, ``xvo`` (0..0.125 mm) is the spool opening that holds such a load with a
+  leaking valve, and ``Cf``, ``Cp`` are slopes of eq (6) evaluated there.
+
+The 5 uncertain parameters of the "32 Table 1 corners" (``UNCERTAIN``) are therefore
+``M``, ``b``, ``tau_v``, ``Kf`` (Cf 8..13.6) and ``x_init``, the operating position about which a
+step is taken; ``x_init`` spans Table 1's V1/V2 range (1.32..3.96e-4 m^3), so the corners cover the
+stiffest and the softest pneumatic spring. The pressures are not made uncertain: they are set by
+the load and the valve, not chosen.
+
+Omitted values, chosen once here (see ``README.md``, "Model and parameters"):
+
+* ``Patm = 101325 Pa`` (standard atmosphere), ``Ps = 5.0e5 Pa abs``: with a symmetric
+  critical-centre valve the null pressure, where supply inflow equals exhaust outflow per unit of
+  spool opening, ``Ps phi(P0/Ps) = P0 phi(Patm/P0)`` (eq 6), is then ``P0 = 3.7023 bar``, i.e.
+  Table 1's 3.7 bar. ``P0`` is computed by :func:`null_pressure`, not typed in.
+* ``Kf`` [m] (orifice area per unit spool travel) is derived by :func:`kf_for_flow_gain` so that
+  the linearized flow gain ``Cf = dm1/dxv`` at the nominal operating point (x = 0, P1 = P2 = P0,
+  xv = 0) equals Table 1's 13.6 kg/(s m): ``Kf = 0.015809 m``. At the null the supply-side and
+  exhaust-side slopes are equal, so ``Cf1 = Cf2 = 13.6`` from either side.
+* ``u_max = 10 V`` (the common industrial +-10 V valve input), so the spool stroke is
+  ``kv u_max = 2.5 mm``.
+* ``V_dead = 1.0e-5 m^3`` (10 cm^3, about 4 % of V10: ports and a short tube): a floor on each
+  chamber volume. The paper's ``V10 = 2.64e-4 m^3`` is almost exactly ``A x_stop = 2.65e-4 m^3``,
+  i.e. a chamber would vanish at the stop; with the floor ``V1 = max(V10 + A x, V_dead)``.
+* ``lin_width = 0.01``: the subsonic branch of eq (6) is replaced by a straight line to zero flow
+  over the pressure ratios ``1 - lin_width <= Pd/Pu <= 1``; see :func:`pneu_plant_sim.model.
+  flow_ratio_factor`.
+* ``x_leak = 0`` (ideal critical-centre valve, Table 1's Cp = 0 at null); a positive value opens
+  every metering edge by ``x_leak`` [m] and makes the null pressure an attracting equilibrium.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import PlantError
+from .model import c1_constant, derived_constants, flow_ratio_factor
+
+__all__ = [
+    'CF_NOMINAL',
+    'FIELD_NAMES',
+    'PARAM_RANGES',
+    'UNCERTAIN',
+    'ParamArrays',
+    'PlantParams',
+    'corners',
+    'kf_for_flow_gain',
+    'null_pressure',
+    'sample',
+    'stack',
+]
+
+#: Table 1 nominal flow gain Cf1 = Cf2 [kg/(s m)].
+CF_NOMINAL = 13.6
+#: Table 1 minimum flow gain [kg/(s m)].
+CF_MIN = 8.0
+#: Table 1 chamber volume range [m^3] (operating-point quantity, see module docstring).
+V_TABLE_MIN = 1.32e-4
+
+_P_ATM = 101325.0
+_P_SUPPLY = 5.0e5
+_P_CR = 0.2
+_LIN_WIDTH = 0.01
+_T = 300.0
+_R = 287.0
+_GAMMA = 1.4
+
+
+def null_pressure(Ps: float, Patm: float, Pcr: float = _P_CR,
+                  lin_width: float = _LIN_WIDTH) -> float:
+    """Null pressure of a symmetric critical-centre valve [Pa abs] (eq 6).
+
+    The chamber pressure ``P0`` at which the mass flow per unit opening from supply into the
+    chamber equals the flow from the chamber to atmosphere:
+    ``Ps phi(P0/Ps) = P0 phi(Patm/P0)``.
+
+    Parameters
+    ----------
+    Ps, Patm : float
+        Supply and atmospheric pressure [Pa abs], ``Patm < Ps``.
+    Pcr : float
+        Critical pressure ratio [-] (Sanville: 0.2).
+    lin_width : float
+        Width of the regularized region of eq (6) [-].
+
+    Returns
+    -------
+    float
+        ``P0`` [Pa abs], strictly between ``Patm`` and ``Ps``.
+
+    Examples
+    --------
+    >>> round(null_pressure(5.0e5, 101325.0) / 1e5, 4)
+    3.7023
+    """
+    from scipy.optimize import brentq
+
+    if not (0.0 < Patm < Ps) or not math.isfinite(Ps):
+        raise PlantError(f'need 0 < Patm < Ps, got Patm={Patm!r}, Ps={Ps!r}')
+
+    def balance(p: float) -> float:
+        inflow = Ps * float(flow_ratio_factor(p / Ps, Pcr, lin_width))
+        outflow = p * float(flow_ratio_factor(Patm / p, Pcr, lin_width))
+        return inflow - outflow
+
+    return float(brentq(balance, Patm, Ps, xtol=1e-9, rtol=1e-15))
+
+
+def kf_for_flow_gain(cf: float, Ps: float, P0: float, T: float = _T, gamma: float = _GAMMA,
+                     R: float = _R, Pcr: float = _P_CR, lin_width: float = _LIN_WIDTH) -> float:
+    """Orifice gain Kf [m] that gives the flow gain ``cf`` [kg/(s m)] at the null (eqs 6-7).
+
+    ``Cf = dm1/dxv = C1 Kf Ps phi(P0/Ps) / sqrt(T)`` at ``xv = 0+``, chamber at ``P0``.
+
+    Examples
+    --------
+    >>> round(kf_for_flow_gain(13.6, 5.0e5, null_pressure(5.0e5, 101325.0)), 6)
+    0.015809
+    """
+    phi = float(flow_ratio_factor(P0 / Ps, Pcr, lin_width))
+    return cf * math.sqrt(T) / (c1_constant(gamma, R) * Ps * phi)
+
+
+_P0_NOMINAL = null_pressure(_P_SUPPLY, _P_ATM, _P_CR, _LIN_WIDTH)
+_KF_NOMINAL = kf_for_flow_gain(CF_NOMINAL, _P_SUPPLY, _P0_NOMINAL)
+
+
+#: Valid range (inclusive) of every field, for validation and ROS parameter descriptors.
+PARAM_RANGES: dict[str, tuple[float, float]] = {
+    'M': (0.1, 100.0),            # [kg]
+    'b': (0.0, 5000.0),           # [N s/m]
+    'A': (1.0e-5, 1.0e-2),        # [m^2]
+    'R': (100.0, 1000.0),         # [J/(kg K)]
+    'T': (200.0, 400.0),          # [K]
+    'gamma': (1.01, 1.67),        # [-]
+    'alpha': (0.1, 2.0),          # [-]
+    'kv': (1.0e-6, 1.0e-2),       # [m/V]
+    'tau_v': (1.0e-4, 0.1),       # [s]
+    'Ps': (1.5e5, 1.2e6),         # [Pa abs]
+    'Patm': (5.0e4, 1.2e5),       # [Pa abs]
+    'u_max': (0.1, 24.0),         # [V]
+    'Kf': (1.0e-4, 0.1),          # [m]
+    'Pcr': (0.0, 0.6),            # [-]
+    'V10': (1.0e-6, 1.0e-2),      # [m^3]
+    'V20': (1.0e-6, 1.0e-2),      # [m^3]
+    'V_dead': (1.0e-6, 1.0e-3),   # [m^3]
+    'x_stop': (1.0e-3, 2.0),      # [m]
+    'P0': (5.0e4, 1.2e6),         # [Pa abs]
+    'x_init': (-2.0, 2.0),        # [m]
+    'x_leak': (0.0, 1.0e-4),      # [m]
+    'lin_width': (1.0e-4, 0.1),   # [-]
+}
+
+_UNITS: dict[str, str] = {
+    'M': 'kg', 'b': 'N s/m', 'A': 'm^2', 'R': 'J/(kg K)', 'T': 'K', 'gamma': '-', 'alpha': '-',
+    'kv': 'm/V', 'tau_v': 's', 'Ps': 'Pa abs', 'Patm': 'Pa abs', 'u_max': 'V', 'Kf': 'm',
+    'Pcr': '-', 'V10': 'm^3', 'V20': 'm^3', 'V_dead': 'm^3', 'x_stop': 'm', 'P0': 'Pa abs',
+    'x_init': 'm', 'x_leak': 'm', 'lin_width': '-',
+}
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Parameters of the nonlinear plant, eqs (1)-(6), SI units.
+
+    Attributes
+    ----------
+    M : float
+        Moving mass, piston and load [kg] (Table 1: 1.81..1.91..2.01).
+    b : float
+        Viscous damping [N s/m] (Table 1: 60..70..80).
+    A : float
+        Piston annulus area [m^2] (Table 1: 10.6 cm^2).
+    R : float
+        Gas constant of air [J/(kg K)] (287).
+    T : float
+        Supply air temperature [K] (300).
+    gamma : float
+        Ratio of specific heats [-] (1.4).
+    alpha : float
+        Pressure-volume work correction factor [-] (0.89).
+    kv : float
+        Spool position gain [m/V] (Table 1: 0.25 mm/V).
+    tau_v : float
+        Valve time constant [s] (Table 1: 3.6..4.2..5 ms).
+    Ps : float
+        Supply pressure [Pa abs] (omitted in the paper; 5.0e5).
+    Patm : float
+        Exhaust (atmospheric) pressure [Pa abs] (omitted; 101325).
+    u_max : float
+        Valve input limit [V]; the voltage is saturated to +-u_max (omitted; 10).
+    Kf : float
+        Orifice gain [m]: open area = Kf |xv| (omitted; derived from Cf = 13.6).
+    Pcr : float
+        Critical pressure ratio of eq (6) [-] (Sanville: 0.2).
+    V10, V20 : float
+        Chamber volumes at mid stroke x = 0 [m^3] (Table 1: 2.64e-4).
+    V_dead : float
+        Floor of each chamber volume [m^3] (omitted; 1.0e-5).
+    x_stop : float
+        End stops at +-x_stop [m] (500 mm stroke: 0.25).
+    P0 : float
+        Initial and null chamber pressure [Pa abs] (Table 1: 3.7 bar; computed).
+    x_init : float
+        Default initial / operating position [m] (0; uncertain +-0.1245 for the corners).
+    x_leak : float
+        Leakage opening of every metering edge [m] (0: ideal critical centre).
+    lin_width : float
+        Width of the linear region of eq (6) near Pd/Pu = 1 [-] (0.01).
+    """
+
+    M: float = 1.91
+    b: float = 70.0
+    A: float = 10.6e-4
+    R: float = _R
+    T: float = _T
+    gamma: float = _GAMMA
+    alpha: float = 0.89
+    kv: float = 0.25e-3
+    tau_v: float = 4.2e-3
+    Ps: float = _P_SUPPLY
+    Patm: float = _P_ATM
+    u_max: float = 10.0
+    Kf: float = _KF_NOMINAL
+    Pcr: float = _P_CR
+    V10: float = 2.64e-4
+    V20: float = 2.64e-4
+    V_dead: float = 1.0e-5
+    x_stop: float = 0.25
+    P0: float = _P0_NOMINAL
+    x_init: float = 0.0
+    x_leak: float = 0.0
+    lin_width: float = _LIN_WIDTH
+
+    @classmethod
+    def nominal(cls) -> 'PlantParams':
+        """Table 1 nominal values with the omitted ones (the field defaults).
+
+        ``P0`` and ``Kf`` are computed at import by :func:`null_pressure` and
+        :func:`kf_for_flow_gain`, not typed in.
+
+        Examples
+        --------
+        >>> p = PlantParams.nominal()
+        >>> round(p.P0), round(p.Kf, 6)
+        (370225, 0.015809)
+        """
+        return cls().validate()
+
+    def replace(self, **changes: float) -> 'PlantParams':
+        """Return a validated copy with ``changes`` applied (field names as keywords)."""
+        unknown = sorted(set(changes) - set(FIELD_NAMES))
+        if unknown:
+            raise PlantError(f'unknown plant parameter(s) {unknown!r}')
+        return dataclasses.replace(self, **changes).validate()
+
+    def as_dict(self) -> dict[str, float]:
+        """Fields as a plain ``{name: value}`` dict (SI units)."""
+        return {name: float(getattr(self, name)) for name in FIELD_NAMES}
+
+    def validate(self) -> 'PlantParams':
+        """Check every field and the relations between them; return ``self``.
+
+        Raises
+        ------
+        PlantError
+            Naming the first offending value.
+        """
+        for name in FIELD_NAMES:
+            value = getattr(self, name)
+            lo, hi = PARAM_RANGES[name]
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise PlantError(f'{name} = {value!r} is not a real number')
+            if not math.isfinite(value) or not lo <= value <= hi:
+                raise PlantError(
+                    f'{name} = {value!r} [{_UNITS[name]}] is outside [{lo!r}, {hi!r}]')
+        # PARAM_RANGES alone guarantee Patm < Ps and Pcr + lin_width < 1.
+        if not self.Patm <= self.P0 <= self.Ps:
+            raise PlantError(
+                f'P0 = {self.P0!r} must lie in [Patm, Ps] = [{self.Patm!r}, {self.Ps!r}] [Pa abs]')
+        if abs(self.x_init) > self.x_stop:
+            raise PlantError(
+                f'x_init = {self.x_init!r} lies beyond the end stops +-{self.x_stop!r} [m]')
+        if self.V_dead >= min(self.V10, self.V20):
+            raise PlantError(
+                f'V_dead = {self.V_dead!r} must be below V10 = {self.V10!r} and '
+                f'V20 = {self.V20!r} [m^3]')
+        return self
+
+
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(PlantParams))
+
+
+def _uncertain_ranges() -> dict[str, tuple[float, float]]:
+    nom = PlantParams.nominal()
+    x_span = (nom.V10 - V_TABLE_MIN) / nom.A
+    return {
+        'M': (1.81, 2.01),
+        'b': (60.0, 80.0),
+        'tau_v': (3.6e-3, 5.0e-3),
+        'Kf': (nom.Kf * CF_MIN / CF_NOMINAL, nom.Kf),
+        'x_init': (-x_span, x_span),
+    }
+
+
+#: Table 1 ranges of the 5 uncertain parameters, ``name: (min, max)`` in SI units.
+#: ``Kf`` spans Cf = 8..13.6 kg/(s m); ``x_init`` spans V1, V2 = 1.32..3.96e-4 m^3.
+UNCERTAIN: dict[str, tuple[float, float]] = _uncertain_ranges()
+
+
+def _base(base: PlantParams | None) -> PlantParams:
+    if base is None:
+        return PlantParams.nominal()
+    if not isinstance(base, PlantParams):
+        raise PlantError(f'base must be PlantParams or None, got {base!r}')
+    return base
+
+
+def corners(base: PlantParams | None = None) -> list[tuple[str, PlantParams]]:
+    """All 2^5 = 32 min/max combinations of the ``UNCERTAIN`` parameters.
+
+    Parameters
+    ----------
+    base : PlantParams, optional
+        Values of the other fields (default: nominal).
+
+    Returns
+    -------
+    list of (str, PlantParams)
+        Names like ``'M- b+ tau_v- Kf+ x_init-'`` ('-' = Table 1 min, '+' = max).
+    """
+    base = _base(base)
+    names = list(UNCERTAIN)
+    out: list[tuple[str, PlantParams]] = []
+    for signs in itertools.product((0, 1), repeat=len(names)):
+        changes = {n: UNCERTAIN[n][s] for n, s in zip(names, signs)}
+        label = ' '.join(f'{n}{"-+"[s]}' for n, s in zip(names, signs))
+        out.append((label, dataclasses.replace(base, **changes).validate()))
+    return out
+
+
+def sample(n: int, rng: np.random.Generator | int | None = None,
+           base: PlantParams | None = None) -> list[PlantParams]:
+    """Draw ``n`` parameter sets uniformly inside the ``UNCERTAIN`` ranges.
+
+    Parameters
+    ----------
+    n : int
+        Number of sets, ``n >= 0``.
+    rng : numpy.random.Generator or int or None
+        Random source or seed; the same seed gives the same sets.
+    base : PlantParams, optional
+        Values of the other fields (default: nominal).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise PlantError(f'n must be a non-negative integer, got {n!r}')
+    gen = np.random.default_rng(rng)
+    base = _base(base)
+    names = list(UNCERTAIN)
+    lo = np.array([UNCERTAIN[k][0] for k in names])
+    hi = np.array([UNCERTAIN[k][1] for k in names])
+    draws = lo + (hi - lo) * gen.random((int(n), len(names)))
+    return [dataclasses.replace(base, **{k: float(v) for k, v in zip(names, row)}).validate()
+            for row in draws]
+
+
+@dataclass(frozen=True)
+class ParamArrays:
+    """Structure of arrays of B parameter sets: every field of :class:`PlantParams`, shape (B,).
+
+    Build with :func:`stack`. ``derived`` holds the per-set constants of the fast integrator
+    (shape (B, N_DERIVED), see :func:`pneu_plant_sim.model.derived_constants`), ``derived_t``
+    its transpose (N_DERIVED, B), C-contiguous, for the batched kernel.
+    """
+
+    M: np.ndarray
+    b: np.ndarray
+    A: np.ndarray
+    R: np.ndarray
+    T: np.ndarray
+    gamma: np.ndarray
+    alpha: np.ndarray
+    kv: np.ndarray
+    tau_v: np.ndarray
+    Ps: np.ndarray
+    Patm: np.ndarray
+    u_max: np.ndarray
+    Kf: np.ndarray
+    Pcr: np.ndarray
+    V10: np.ndarray
+    V20: np.ndarray
+    V_dead: np.ndarray
+    x_stop: np.ndarray
+    P0: np.ndarray
+    x_init: np.ndarray
+    x_leak: np.ndarray
+    lin_width: np.ndarray
+    derived: np.ndarray = field(init=False, repr=False, compare=False)
+    derived_t: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        d = derived_constants(self)
+        object.__setattr__(self, 'derived', d)
+        object.__setattr__(self, 'derived_t', np.ascontiguousarray(d.T))
+
+    def __len__(self) -> int:
+        return int(self.M.shape[0])
+
+    @property
+    def size(self) -> int:
+        """Number of parameter sets B."""
+        return len(self)
+
+    def row(self, i: int) -> PlantParams:
+        """The i-th parameter set as :class:`PlantParams`."""
+        return PlantParams(**{k: float(getattr(self, k)[i]) for k in FIELD_NAMES})
+
+
+def stack(params_list: Sequence[PlantParams] | PlantParams) -> ParamArrays:
+    """Stack parameter sets into a :class:`ParamArrays` (each field shape (B,)).
+
+    Parameters
+    ----------
+    params_list : sequence of PlantParams, or one PlantParams (B = 1)
+    """
+    if isinstance(params_list, PlantParams):
+        params_list = [params_list]
+    items = list(params_list)
+    if not items:
+        raise PlantError(f'need at least one PlantParams, got {params_list!r}')
+    for i, p in enumerate(items):
+        if not isinstance(p, PlantParams):
+            raise PlantError(f'item {i} is not PlantParams: {p!r}')
+        p.validate()
+    cols: dict[str, Any] = {
+        k: np.ascontiguousarray([float(getattr(p, k)) for p in items], dtype=np.float64)
+        for k in FIELD_NAMES}
+    return ParamArrays(**cols)

@@ -1,0 +1,8 @@
+"""Put the package directory on sys.path so the tests run from a source checkout."""
+
+import os
+import sys
+
+_PKG_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if _PKG_ROOT not in sys.path:
+    sys.path.insert(0, _PKG_ROOT)
