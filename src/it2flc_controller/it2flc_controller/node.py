@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from typing import Any
 
 import rclpy
@@ -85,6 +86,7 @@ class ControllerNode(Node):
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
         self.fault_count = 0
+        self._warned: dict[int, float] = {}
         self._cmd = ValveCommand()
         self._diag = ControllerState()
         self.create_timer(self._node_cfg['stale_timeout_s'], self._on_stale_timer)
@@ -191,7 +193,11 @@ class ControllerNode(Node):
     def _publish_safe(self, header: Any, reason: int, position: float = math.nan) -> None:
         """Command 0 V (closed valve) and say why."""
         self.fault_count += 1
-        self.get_logger().warn(f'commanding 0 V: {self._WHY[reason]}', throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._warned.get(reason, -math.inf) >= 1.0:  # throttled per reason
+            self._warned[reason] = now
+            self.get_logger().warn(f'commanding 0 V: {self._WHY[reason]} '
+                                   f'({self.fault_count} safe commands so far)')
         self._cmd.header = header
         self._cmd.voltage = 0.0
         self._cmd_pub.publish(self._cmd)
