@@ -5,7 +5,7 @@ setup:
 	@bash scripts/setup.sh
 
 test: setup
-	@bash scripts/run.sh pytest
+	@bash scripts/run.sh pytest $(ARGS)
 
 test-unit: setup
 	@bash scripts/run.sh pytest-unit
@@ -14,10 +14,10 @@ test-system: setup
 	@bash scripts/run.sh pytest-system
 
 demo: setup
-	@bash scripts/run.sh demo
+	@bash scripts/run.sh demo $(ARGS)
 
 bench: setup
-	@bash scripts/run.sh bench
+	@bash scripts/run.sh bench $(ARGS)
 
 clean:
 	rm -rf build install log .pytest_cache

@@ -19,4 +19,4 @@ uint8 SAFE_STALE_STATE = 2       # no state within the stale-state timeout
 uint8 SAFE_NONFINITE_STATE = 3   # state had NaN/inf or out-of-range values
 uint8 SAFE_NONFINITE_SETPOINT = 4
 uint8 SAFE_NONFINITE_OUTPUT = 5  # controller computed a non-finite command
-uint8 SAFE_CLOCK_JUMP = 6        # state stamp went backwards: filters reset
+uint8 SAFE_CLOCK_JUMP = 6        # note, not 0 V: state stamp went backwards, filters reset, command computed from the reset state
