@@ -1,0 +1,734 @@
+"""The closed loop of controller and plant without ROS: batched for the tuner, scalar for checks.
+
+One control period of ``dt_s`` (1 ms by default) does what the ROS graph does (DESIGN section 1):
+
+1. the plant state ``x_k`` is sampled at ``t_k = k dt_s`` (the ``state`` message; a
+   :class:`~pneu_plant_sim.integrate.SensorModel` may add noise and quantization),
+2. the controller computes the command ``u_k`` from that sample and the setpoint ``r(t_k)``
+   (``Controller.step(t_k, r_k, y_k, p1_k, p2_k)``),
+3. the plant integrates over ``[t_k, t_k + dt_s)`` with ``u_k`` held (zero-order hold) and the
+   disturbance force sampled at ``t_k``.
+
+A run over ``t_end_s`` has ``N = round(t_end_s / dt_s)`` periods and ``N + 1`` samples
+``t_0 .. t_N``; the command at ``t_N`` is computed (and recorded) but not applied, so every
+sample carries the command computed from it, as a recorded bag does.
+
+Batch members are (controller config, plant parameter set) pairs; :func:`pair_members` flattens
+a population times a set of plants (e.g. the 32 Table 1 corners) into one batch, member
+``i * P + j`` = config ``i`` on plant ``j``. Per period there is one
+:func:`~pneu_plant_sim.integrate.step_batch` call for the whole batch and one controller call:
+
+* ``engine='reference'``: :meth:`it2flc_controller.controller.BatchController.step`, the
+  controller package's own batched path;
+* ``engine='fast'`` (default when numba is available): a numba kernel of the same equations
+  (controller README, "Controller equations"), built from the controller package's public
+  constants (:func:`~it2flc_controller.controller.fls_from_config`, ``compile``,
+  :func:`~it2flc_controller.rules.stack_compiled`); it records the samples in the same call.
+  It equals the reference engine to rounding (``math.exp`` vs ``numpy.exp``), tested. Its
+  reason to exist is speed: ``BatchController.step`` costs about 160 us per call for 20
+  members (numpy call overhead), the plant ``step_batch`` 11 us; the kernel a few us.
+
+Setpoints are :class:`Profile` records relative to each member's initial position
+(``r(t) = x_0 + offset(t)``), so one profile serves every Table 1 corner, whose operating
+positions ``x_init`` differ.
+
+:func:`simulate_scalar` is the single-trajectory loop with the scalar
+:class:`~it2flc_controller.controller.Controller` and
+:class:`~pneu_plant_sim.integrate.PlantStepper`, i.e. what the ROS nodes compute in lockstep; the
+tests check that both batched engines agree with it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ca_tuner.errors import TunerError
+from ca_tuner.trace import Trace
+from it2flc_controller.controller import (BatchController, Controller, ControllerConfig,
+                                          fls_from_config)
+from it2flc_controller.errors import FuzzyError
+from it2flc_controller.rules import stack_compiled
+from pneu_plant_sim.errors import PlantError
+from pneu_plant_sim.integrate import (Disturbance, PlantStepper, SensorModel, choose_substeps,
+                                      step_batch)
+from pneu_plant_sim.model import N_STATE, P1, P2, V, X, XV, initial_state, project
+from pneu_plant_sim.params import ParamArrays, PlantParams, stack
+
+__all__ = [
+    'ClosedLoopResult',
+    'Profile',
+    'pair_members',
+    'simulate_closed_loop',
+    'simulate_scalar',
+]
+
+Array = NDArray[np.float64]
+PlantsInput = Union[PlantParams, ParamArrays, Sequence[PlantParams]]
+ControllersInput = Union[ControllerConfig, Sequence[ControllerConfig], BatchController]
+Engine = Literal['auto', 'fast', 'reference']
+
+_KINDS = ('step', 'scurve', 'sine', 'hold')
+
+
+# ------------------------------------------------------------------------------ profiles
+@dataclass(frozen=True)
+class Profile:
+    """A setpoint profile, relative to the initial position of each trajectory.
+
+    ``r(t) = x_0 + offset(t)`` with ``x_0`` the member's initial position [m]. Kinds:
+
+    * ``'step'``: ``offset = size`` for ``t >= time``, else 0;
+    * ``'scurve'``: a minimum-jerk move of ``size`` starting at ``time`` and lasting
+      ``duration``: ``size (10 s^3 - 15 s^4 + 6 s^5)``, ``s = (t - time) / duration`` clipped
+      to [0, 1] (zero velocity and acceleration at both ends; peak speed 1.875 size/duration);
+    * ``'sine'``: ``offset = size sin(2 pi frequency (t - time))`` for ``t >= time``, else 0;
+    * ``'hold'``: ``offset = 0`` (regulation, e.g. against a disturbance).
+
+    Attributes
+    ----------
+    kind : str
+        One of ``'step'``, ``'scurve'``, ``'sine'``, ``'hold'``.
+    size : float
+        Step or move size, or sine amplitude [m].
+    time : float
+        Start time [s], >= 0.
+    duration : float
+        Move duration of ``'scurve'`` [s], > 0.
+    frequency : float
+        Sine frequency [Hz], > 0.
+
+    Examples
+    --------
+    >>> Profile.step(0.1).offset(np.array([0.0, 0.5]))
+    array([0.1, 0.1])
+    """
+
+    kind: str = 'step'
+    size: float = 0.1
+    time: float = 0.0
+    duration: float = 0.3
+    frequency: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            msg = f'Profile.kind={self.kind!r} is not one of {_KINDS!r}'
+            raise TunerError(msg)
+        for name in ('size', 'time', 'duration', 'frequency'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                                  np.integer)) \
+                    or not math.isfinite(float(value)):
+                msg = f'Profile.{name}={value!r} must be a finite number'
+                raise TunerError(msg)
+            object.__setattr__(self, name, float(value))
+        if self.time < 0.0:
+            msg = f'Profile.time={self.time!r} [s] must be >= 0'
+            raise TunerError(msg)
+        if self.duration <= 0.0 or self.frequency <= 0.0:
+            msg = (f'Profile.duration={self.duration!r} [s] and frequency={self.frequency!r} '
+                   '[Hz] must be positive')
+            raise TunerError(msg)
+
+    @classmethod
+    def step(cls, size: float = 0.1, time: float = 0.0) -> Profile:
+        """A step of ``size`` [m] at ``time`` [s]."""
+        return cls('step', size=size, time=time)
+
+    @classmethod
+    def scurve(cls, size: float = 0.1, duration: float = 0.3, time: float = 0.0) -> Profile:
+        """A minimum-jerk move of ``size`` [m] over ``duration`` [s] from ``time`` [s]."""
+        return cls('scurve', size=size, time=time, duration=duration)
+
+    @classmethod
+    def sine(cls, amplitude: float = 0.05, frequency: float = 1.0, time: float = 0.0
+             ) -> Profile:
+        """A sine of ``amplitude`` [m] and ``frequency`` [Hz] about the start, from ``time``."""
+        return cls('sine', size=amplitude, time=time, frequency=frequency)
+
+    @classmethod
+    def hold(cls) -> Profile:
+        """Hold the initial position."""
+        return cls('hold', size=0.0)
+
+    def offset(self, t_s: ArrayLike) -> Array:
+        """Setpoint relative to the initial position [m] at times ``t_s`` [s]."""
+        t = np.asarray(t_s, dtype=np.float64)
+        on = t >= self.time
+        if self.kind == 'step':
+            return np.where(on, self.size, 0.0)
+        if self.kind == 'scurve':
+            s = np.clip((t - self.time) / self.duration, 0.0, 1.0)
+            return self.size * s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        if self.kind == 'sine':
+            return np.where(on, self.size * np.sin(2.0 * math.pi * self.frequency
+                                                   * (t - self.time)), 0.0)
+        return np.zeros_like(t)
+
+    def velocity(self, t_s: ArrayLike) -> Array:
+        """Setpoint velocity [m/s] (feed-forward field of ``PositionSetpoint``); 0 for steps."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if self.kind == 'scurve':
+            s = np.clip((t - self.time) / self.duration, 0.0, 1.0)
+            return self.size / self.duration * 30.0 * s * s * (1.0 - s) ** 2
+        if self.kind == 'sine':
+            w = 2.0 * math.pi * self.frequency
+            return np.where(t >= self.time, self.size * w * np.cos(w * (t - self.time)), 0.0)
+        return np.zeros_like(t)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record as a JSON-serializable dict."""
+        return {'kind': self.kind, 'size': self.size, 'time': self.time,
+                'duration': self.duration, 'frequency': self.frequency}
+
+
+# ------------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    """Batched closed-loop run: samples ``(N + 1, B)`` at ``t_k = k dt_s``.
+
+    Attributes
+    ----------
+    t_s : ndarray (N + 1,)
+        Sample times [s].
+    setpoint_m : ndarray (N + 1, B)
+        Setpoint r at each sample [m].
+    position_m, velocity_m_s, pressure_1_pa, pressure_2_pa, spool_m : ndarray (N + 1, B)
+        True plant state at each sample [m], [m/s], [Pa abs], [Pa abs], [m]; the last four are
+        None unless ``record='full'``.
+    measured_m : ndarray (N + 1, B)
+        Position the controller saw [m] (``position_m`` itself without a sensor model).
+    command_v : ndarray (N + 1, B)
+        Valve command computed from each sample [V] (applied over the following period).
+    saturated : ndarray (N + 1, B) of bool
+        The controller clipped the command.
+    hit_stop : ndarray (B,) of bool
+        The piston reached an end stop at some sample.
+    initial_position_m : ndarray (B,)
+        ``x_0`` of each member [m].
+    dt_s : float
+        Control period [s].
+    u_limits : ndarray (B, 2)
+        ``(u_min, u_max)`` of each member's controller [V].
+    """
+
+    t_s: Array
+    setpoint_m: Array
+    position_m: Array
+    measured_m: Array
+    command_v: Array
+    saturated: NDArray[np.bool_]
+    hit_stop: NDArray[np.bool_]
+    initial_position_m: Array
+    dt_s: float
+    u_limits: Array
+    velocity_m_s: Array | None = None
+    pressure_1_pa: Array | None = None
+    pressure_2_pa: Array | None = None
+    spool_m: Array | None = None
+
+    @property
+    def n_members(self) -> int:
+        """Batch size B."""
+        return int(self.position_m.shape[1])
+
+    def trace(self, i: int) -> Trace:
+        """Member ``i`` as a :class:`~ca_tuner.trace.Trace` (measured position, as a bag)."""
+        def col(a: Array | None) -> Array:
+            return np.empty(0) if a is None else np.ascontiguousarray(a[:, i])
+
+        return Trace(t_s=self.t_s.copy(), setpoint_m=col(self.setpoint_m),
+                     position_m=col(self.measured_m), command_v=col(self.command_v),
+                     velocity_m_s=col(self.velocity_m_s), pressure_1_pa=col(self.pressure_1_pa),
+                     pressure_2_pa=col(self.pressure_2_pa),
+                     saturated=np.ascontiguousarray(self.saturated[:, i]))
+
+    def traces(self) -> list[Trace]:
+        """Every member as a :class:`~ca_tuner.trace.Trace`."""
+        return [self.trace(i) for i in range(self.n_members)]
+
+
+# ------------------------------------------------------------------------------- helpers
+def pair_members(configs: Sequence[ControllerConfig], plants: Sequence[PlantParams]
+                 ) -> tuple[list[ControllerConfig], list[PlantParams]]:
+    """Flatten configs x plants into one batch: member ``i * P + j`` = config i on plant j.
+
+    Parameters
+    ----------
+    configs : sequence of ControllerConfig, length C
+    plants : sequence of PlantParams, length P
+
+    Returns
+    -------
+    (list of ControllerConfig, list of PlantParams), both of length C * P
+    """
+    configs = list(configs)
+    plants = list(plants)
+    if not configs or not plants:
+        msg = f'need at least one config and one plant, got {len(configs)} and {len(plants)}'
+        raise TunerError(msg)
+    return ([c for c in configs for _ in plants], [p for _ in configs for p in plants])
+
+
+def _as_params(params: PlantsInput, n: int | None) -> ParamArrays:
+    """``params`` as ParamArrays (a single set repeated ``n`` times if ``n`` is given)."""
+    try:
+        if isinstance(params, ParamArrays):
+            return params
+        if isinstance(params, PlantParams):
+            return stack([params] * (1 if n is None else n))
+        return stack(list(params))
+    except (PlantError, TypeError) as err:
+        msg = f'params must be PlantParams, a sequence of them or ParamArrays: {err}'
+        raise TunerError(msg) from err
+
+
+def _initial_states(batch: ParamArrays, initial_position: ArrayLike | None,
+                    x0: ArrayLike | None) -> Array:
+    b = len(batch)
+    try:
+        if x0 is not None:
+            s = np.asarray(x0, dtype=np.float64)
+            if s.shape not in ((N_STATE,), (b, N_STATE)) or not np.all(np.isfinite(s)):
+                msg = f'x0 must have shape (5,) or ({b}, 5) and be finite, got {s.shape!r}'
+                raise TunerError(msg)
+            if np.any(np.abs(np.broadcast_to(s, (b, N_STATE))[:, X]) > batch.x_stop):
+                msg = 'x0 puts a piston beyond its end stops'
+                raise TunerError(msg)
+            s = project(np.array(np.broadcast_to(s, (b, N_STATE))), batch)
+            return np.ascontiguousarray(s, dtype=np.float64)
+        pos = None if initial_position is None else np.broadcast_to(
+            np.asarray(initial_position, dtype=np.float64), (b,))
+        return np.ascontiguousarray(initial_state(batch, pos))
+    except PlantError as err:
+        raise TunerError(*err.args) from err
+
+
+def _check_time(t_end_s: float, dt_s: float) -> int:
+    for name, v in (('t_end_s', t_end_s), ('dt_s', dt_s)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) \
+                or not math.isfinite(v) or v <= 0.0:
+            msg = f'{name}={v!r} [s] must be a positive finite number'
+            raise TunerError(msg)
+    if dt_s > 1.0:
+        msg = f'dt_s={dt_s!r} [s] must be at most 1 s'
+        raise TunerError(msg)
+    n = int(round(t_end_s / dt_s))
+    if n < 1:
+        msg = f't_end_s={t_end_s!r} [s] is shorter than one period dt_s={dt_s!r}'
+        raise TunerError(msg)
+    return n
+
+
+# ------------------------------------------------------------------------- fast engine
+_KERNEL: Any = None
+
+
+def _kernel() -> Any:
+    """Compile (once, cached on disk) the numba controller-and-record kernel."""
+    global _KERNEL
+    if _KERNEL is not None:
+        return _KERNEL
+    import numba
+
+    @numba.njit(cache=True, error_model='numpy')
+    def ctrl_step(k: int, t: float, first: bool, dt: float, x: Any, xm: Any, x0: Any,
+                  off: float, cst: Any, fls: Any, ordl: Any, ordu: Any, st: Any,
+                  cmd: Any, rec_r: Any, rec_y: Any, rec_ym: Any, rec_u: Any,
+                  rec_sat: Any, hit: Any, full: bool, rec_v: Any, rec_p1: Any, rec_p2: Any,
+                  rec_xv: Any) -> None:  # pragma: no cover - compiled
+        # cst rows: 0 kp, 1 kd, 2 ka, 3 ki, 4 kt, 5 tau_d, 6 umin, 7 umax, 8 u_min, 9 u_max,
+        #           10 k_pf, 11 tau_w, 12 area, 13 pid, 14 aw, 15 meas, 16 x_stop
+        # st rows: 0 y_prev, 1 r_prev, 2 d, 3 f, 4 fhp, 5 w, 6 last cmd, 7 last unsat
+        # fls rows: 0-2 c1, 3-5 k1u, 6-8 k1l, 9-11 c2, 12-14 k2u, 15-17 k2l, 18-22 y_l,
+        #           23-27 y_u
+        nb = x.shape[0]
+        fl = np.empty(5)
+        fu = np.empty(5)
+        for b in range(nb):
+            r = x0[b] + off
+            y = xm[b, 0]
+            e = r - y
+            force = cst[12, b] * (xm[b, 2] - xm[b, 3])
+            meas = cst[15, b] > 0.5
+            pid = cst[13, b] > 0.5
+            w = st[5, b]
+            if first:
+                d = 0.0
+                fhp = 0.0
+            else:
+                ds = (st[0, b] - y) if meas else (e - (st[1, b] - st[0, b]))
+                d = (cst[5, b] * st[2, b] + ds) / (cst[5, b] + dt)
+                fhp = cst[11, b] / (cst[11, b] + dt) * (st[4, b] + force - st[3, b])
+                if pid:
+                    w = w + dt * cst[2, b] * cst[3, b] * e
+                    if cst[14, b] > 0.5:
+                        g = min(cst[4, b] * dt, 1.0)
+                        w = w + g * (st[6, b] - st[7, b])
+            if pid:
+                core = cst[2, b] * (cst[0, b] * e + cst[1, b] * d) + w
+            else:
+                x1 = min(max(cst[0, b] * e, cst[6, b]), cst[7, b])
+                x2 = min(max(cst[1, b] * d, cst[6, b]), cst[7, b])
+                au0 = math.exp(-((x1 - fls[0, b]) ** 2) * fls[3, b])
+                au1 = math.exp(-((x1 - fls[1, b]) ** 2) * fls[4, b])
+                au2 = math.exp(-((x1 - fls[2, b]) ** 2) * fls[5, b])
+                al0 = math.exp(-((x1 - fls[0, b]) ** 2) * fls[6, b])
+                al1 = math.exp(-((x1 - fls[1, b]) ** 2) * fls[7, b])
+                al2 = math.exp(-((x1 - fls[2, b]) ** 2) * fls[8, b])
+                bu0 = math.exp(-((x2 - fls[9, b]) ** 2) * fls[12, b])
+                bu1 = math.exp(-((x2 - fls[10, b]) ** 2) * fls[13, b])
+                bu2 = math.exp(-((x2 - fls[11, b]) ** 2) * fls[14, b])
+                bl0 = math.exp(-((x2 - fls[9, b]) ** 2) * fls[15, b])
+                bl1 = math.exp(-((x2 - fls[10, b]) ** 2) * fls[16, b])
+                bl2 = math.exp(-((x2 - fls[11, b]) ** 2) * fls[17, b])
+                fu[0] = au0 * bu0
+                fu[1] = au0 * bu1 + au1 * bu0
+                fu[2] = au0 * bu2 + au1 * bu1 + au2 * bu0
+                fu[3] = au1 * bu2 + au2 * bu1
+                fu[4] = au2 * bu2
+                fl[0] = al0 * bl0
+                fl[1] = al0 * bl1 + al1 * bl0
+                fl[2] = al0 * bl2 + al1 * bl1 + al2 * bl0
+                fl[3] = al1 * bl2 + al2 * bl1
+                fl[4] = al2 * bl2
+                # z_l: levels ascending by lower end; start with lower firings, switch
+                # one level at a time to the upper firing, keep the minimum.
+                num = 0.0
+                den = 0.0
+                for j in range(5):
+                    q = ordl[b, j]
+                    num += fl[q] * fls[18 + j, b]
+                    den += fl[q]
+                zl = num / den if den > 0.0 else math.inf
+                for j in range(5):
+                    q = ordl[b, j]
+                    dd = fu[q] - fl[q]
+                    num += dd * fls[18 + j, b]
+                    den += dd
+                    if den > 0.0:
+                        v = num / den
+                        if v < zl:
+                            zl = v
+                num = 0.0
+                den = 0.0
+                for j in range(5):
+                    q = ordu[b, j]
+                    num += fl[q] * fls[23 + j, b]
+                    den += fl[q]
+                zr = num / den if den > 0.0 else -math.inf
+                for j in range(5):
+                    q = ordu[b, j]
+                    dd = fu[q] - fl[q]
+                    num += dd * fls[23 + j, b]
+                    den += dd
+                    if den > 0.0:
+                        v = num / den
+                        if v > zr:
+                            zr = v
+                if zl == math.inf:
+                    zl = 0.0
+                    zr = 0.0
+                core = cst[2, b] * (0.5 * (zl + zr))
+            u = core - cst[10, b] * fhp
+            c = min(max(u, cst[8, b]), cst[9, b])
+            cmd[b] = c
+            st[0, b] = y
+            st[1, b] = r
+            st[2, b] = d
+            st[3, b] = force
+            st[4, b] = fhp
+            st[5, b] = w
+            st[6, b] = c
+            st[7, b] = u
+            rec_r[k, b] = r
+            rec_y[k, b] = x[b, 0]
+            rec_ym[k, b] = y
+            rec_u[k, b] = c
+            rec_sat[k, b] = c != u
+            if abs(x[b, 0]) >= cst[16, b]:
+                hit[b] = True
+            if full:
+                rec_v[k, b] = x[b, 1]
+                rec_p1[k, b] = x[b, 2]
+                rec_p2[k, b] = x[b, 3]
+                rec_xv[k, b] = x[b, 4]
+
+    _KERNEL = ctrl_step
+    return _KERNEL
+
+
+def _fast_constants(configs: Sequence[ControllerConfig], x_stop: Array
+                    ) -> tuple[Array, Array, NDArray[np.intp], NDArray[np.intp]]:
+    """Per-member constant arrays of the kernel; distinct configs are compiled once."""
+    cache: dict[int, Any] = {}
+    compiled = []
+    for c in configs:
+        key = id(c)
+        if key not in cache:
+            cache[key] = fls_from_config(c).compile()
+        compiled.append(cache[key])
+    s = stack_compiled(compiled)
+    fls = np.ascontiguousarray(np.concatenate(
+        [s.c1, s.k1u, s.k1l, s.c2, s.k2u, s.k2l, s.y_l, s.y_u], axis=1).T)
+    cst = np.array([[c.kp, c.kd, c.ka, c.ki, c.kt, c.tau_d, c.universe_min, c.universe_max,
+                     c.u_min, c.u_max, c.k_pf, c.tau_w, c.piston_area_m2,
+                     float(c.controller_type == 'pid'),
+                     float(c.antiwindup_strategy == 'back_calculation'),
+                     float(c.derivative_on == 'measurement'), 0.0] for c in configs]).T
+    cst[16] = x_stop
+    return (np.ascontiguousarray(cst), fls, np.ascontiguousarray(s.order_l),
+            np.ascontiguousarray(s.order_u))
+
+
+def _numba_available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - numba is a dependency of pneu_plant_sim
+        return False
+    return True
+
+
+# ------------------------------------------------------------------------------ batched
+def simulate_closed_loop(
+    controllers: ControllersInput,
+    params: PlantsInput,
+    profile: Profile,
+    t_end_s: float,
+    dt_s: float = 1.0e-3,
+    *,
+    disturbance: Disturbance | None = None,
+    initial_position: ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    sensor: SensorModel | None = None,
+    rng: np.random.Generator | int | None = None,
+    substeps: int | None = None,
+    engine: Engine = 'auto',
+    record: Literal['minimal', 'full'] = 'full',
+) -> ClosedLoopResult:
+    """Run B closed loops (controller member b on plant set b) in one batch.
+
+    Parameters
+    ----------
+    controllers : ControllerConfig, sequence of ControllerConfig or BatchController
+        One config per member (or one shared by all plant sets). A :class:`BatchController`
+        is reset and stepped as is (``engine`` must then be ``'auto'`` or ``'reference'``).
+    params : PlantParams, sequence of PlantParams or ParamArrays
+        One plant parameter set per member (or one shared by all controllers).
+    profile : Profile
+        Setpoint relative to each member's initial position.
+    t_end_s : float
+        Duration [s]; ``N = round(t_end_s / dt_s)`` periods, ``N + 1`` samples.
+    dt_s : float
+        Control period [s] (the ROS loop's 1 ms by default).
+    disturbance : Disturbance, optional
+        Step force [N] on every member, sampled at the start of each period.
+    initial_position : float or array_like (B,), optional
+        Initial piston position(s) [m] at rest, chambers at P0; default each set's
+        ``x_init``.
+    x0 : array_like (5,) or (B, 5), optional
+        Full initial state(s) instead (overrides ``initial_position``).
+    sensor : SensorModel, optional
+        Measurement model applied to the sampled state before the controller sees it.
+    rng : numpy.random.Generator, int or None
+        Noise source of the sensor model.
+    substeps : int, optional
+        RK4 substeps per period (default :func:`~pneu_plant_sim.integrate.choose_substeps`).
+    engine : {'auto', 'fast', 'reference'}
+        Controller path (module docstring); ``'auto'`` is ``'fast'`` for configs when numba
+        is available, else ``'reference'``.
+    record : {'minimal', 'full'}
+        ``'minimal'`` skips velocity, pressures and spool (less memory for large batches).
+
+    Returns
+    -------
+    ClosedLoopResult
+
+    Raises
+    ------
+    TunerError
+        Bad arguments (sizes, times, positions).
+    """
+    if not isinstance(profile, Profile):
+        msg = f'profile must be a Profile, got {profile!r}'
+        raise TunerError(msg)
+    n_per = _check_time(t_end_s, dt_s)
+    if engine not in ('auto', 'fast', 'reference'):
+        msg = f'engine={engine!r} is not one of auto, fast, reference'
+        raise TunerError(msg)
+    if record not in ('minimal', 'full'):
+        msg = f'record={record!r} is not one of minimal, full'
+        raise TunerError(msg)
+    batch_ctrl: BatchController | None = None
+    if isinstance(controllers, BatchController):
+        if engine == 'fast':
+            msg = 'engine=fast takes configs; a BatchController runs with engine=reference'
+            raise TunerError(msg)
+        batch_ctrl = controllers
+        configs: list[ControllerConfig] = list(controllers.configs)
+    elif isinstance(controllers, ControllerConfig):
+        configs = [controllers]
+    else:
+        configs = list(controllers)
+        if not configs or not all(isinstance(c, ControllerConfig) for c in configs):
+            msg = f'controllers must be ControllerConfig records, got {controllers!r}'
+            raise TunerError(msg)
+    batch = _as_params(params, None)
+    if len(batch) == 1 and len(configs) > 1:
+        batch = _as_params([batch.row(0)] * len(configs), None)
+    elif len(configs) == 1 and len(batch) > 1 and batch_ctrl is None:
+        configs = configs * len(batch)
+    b = len(batch)
+    if len(configs) != b:
+        msg = f'got {len(configs)} controllers for {b} plant parameter sets'
+        raise TunerError(msg)
+    use_fast = engine == 'fast' or (engine == 'auto' and batch_ctrl is None
+                                    and _numba_available())
+    try:
+        n_sub = choose_substeps(batch, dt_s) if substeps is None else int(substeps)
+    except PlantError as err:
+        raise TunerError(*err.args) from err
+    x = _initial_states(batch, initial_position, x0)
+    x_init = x[:, X].copy()
+    t = np.arange(n_per + 1) * dt_s
+    off = profile.offset(t)
+    fd_t = np.zeros(n_per + 1) if disturbance is None else disturbance.force_at(t)
+    fd = np.zeros(b)
+    gen = None
+    if sensor is not None:
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    shape = (n_per + 1, b)
+    rec_r = np.empty(shape)
+    rec_y = np.empty(shape)
+    rec_ym = np.empty(shape)
+    rec_u = np.empty(shape)
+    rec_sat = np.zeros(shape, dtype=bool)
+    full = record == 'full'
+    extra = [np.empty(shape) if full else np.empty((1, 1)) for _ in range(4)]
+    hit = np.zeros(b, dtype=bool)
+    u_limits = np.array([[c.u_min, c.u_max] for c in configs])
+
+    if use_fast:
+        kernel = _kernel()
+        cst, fls, ordl, ordu = _fast_constants(configs, batch.x_stop)
+        st = np.zeros((8, b))
+        cmd = np.zeros(b)
+        for k in range(n_per + 1):
+            xm = x if sensor is None else sensor.apply(x, gen)
+            kernel(k, t[k], k == 0, dt_s, x, xm, x_init, off[k], cst, fls, ordl, ordu, st,
+                   cmd, rec_r, rec_y, rec_ym, rec_u, rec_sat, hit, full, *extra)
+            if k < n_per:
+                fd[:] = fd_t[k]
+                step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
+    else:
+        ctrl = batch_ctrl if batch_ctrl is not None else BatchController(configs)
+        ctrl.reset()
+        for k in range(n_per + 1):
+            xm = x if sensor is None else sensor.apply(x, gen)
+            r = x_init + off[k]
+            try:
+                out = ctrl.step(t[k], r, xm[:, X], xm[:, P1], xm[:, P2])
+            except FuzzyError as err:
+                raise TunerError(*err.args) from err
+            cmd = np.ascontiguousarray(out.command, dtype=np.float64)
+            rec_r[k] = r
+            rec_y[k] = x[:, X]
+            rec_ym[k] = xm[:, X]
+            rec_u[k] = cmd
+            rec_sat[k] = out.saturated
+            hit |= np.abs(x[:, X]) >= batch.x_stop
+            if full:
+                extra[0][k] = x[:, V]
+                extra[1][k] = x[:, P1]
+                extra[2][k] = x[:, P2]
+                extra[3][k] = x[:, XV]
+            if k < n_per:
+                fd[:] = fd_t[k]
+                step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
+    return ClosedLoopResult(
+        t_s=t, setpoint_m=rec_r, position_m=rec_y, measured_m=rec_ym if sensor else rec_y,
+        command_v=rec_u, saturated=rec_sat, hit_stop=hit, initial_position_m=x_init,
+        dt_s=float(dt_s), u_limits=u_limits,
+        velocity_m_s=extra[0] if full else None, pressure_1_pa=extra[1] if full else None,
+        pressure_2_pa=extra[2] if full else None, spool_m=extra[3] if full else None)
+
+
+# ------------------------------------------------------------------------------- scalar
+def simulate_scalar(
+    config: ControllerConfig | Controller,
+    params: PlantParams,
+    profile: Profile,
+    t_end_s: float,
+    dt_s: float = 1.0e-3,
+    *,
+    disturbance: Disturbance | None = None,
+    initial_position: float | None = None,
+    x0: ArrayLike | None = None,
+    sensor: SensorModel | None = None,
+    rng: np.random.Generator | int | None = None,
+    substeps: int | None = None,
+) -> Trace:
+    """One closed loop with the scalar :class:`Controller` and :class:`PlantStepper`.
+
+    The same sampling, ordering and zero-order hold as :func:`simulate_closed_loop` (and as the
+    ROS nodes in lockstep): sample at ``t_k``, command from the sample, hold over the period.
+
+    Parameters
+    ----------
+    config : ControllerConfig or Controller
+        A controller is reset before the run.
+    params : PlantParams
+    profile, t_end_s, dt_s, disturbance, initial_position, x0, sensor, rng, substeps
+        As for :func:`simulate_closed_loop` (scalars).
+
+    Returns
+    -------
+    Trace
+        Measured position (true position without a sensor), velocity and pressures as
+        measured, command and saturation flags at every sample.
+    """
+    if not isinstance(profile, Profile):
+        msg = f'profile must be a Profile, got {profile!r}'
+        raise TunerError(msg)
+    n_per = _check_time(t_end_s, dt_s)
+    ctrl = config if isinstance(config, Controller) else Controller(config)
+    ctrl.reset()
+    try:
+        if x0 is None and initial_position is not None:
+            x0 = initial_state(params, float(initial_position))
+        stepper = PlantStepper(params, None if x0 is None else np.asarray(x0, dtype=float),
+                               dt=dt_s, substeps=substeps)
+    except PlantError as err:
+        raise TunerError(*err.args) from err
+    gen = None
+    if sensor is not None:
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    t = np.arange(n_per + 1) * dt_s
+    state = stepper.state
+    x_init = float(state[X])
+    off = profile.offset(t)
+    n = n_per + 1
+    rec = {name: np.empty(n) for name in ('r', 'y', 'v', 'p1', 'p2', 'u')}
+    sat = np.zeros(n, dtype=bool)
+    for k in range(n):
+        xm = state if sensor is None else sensor.apply(state, gen)
+        r = x_init + float(off[k])
+        out = ctrl.step(float(t[k]), r, float(xm[X]), float(xm[P1]), float(xm[P2]))
+        rec['r'][k] = r
+        rec['y'][k] = xm[X]
+        rec['v'][k] = xm[V]
+        rec['p1'][k] = xm[P1]
+        rec['p2'][k] = xm[P2]
+        rec['u'][k] = out.command
+        sat[k] = out.saturated
+        if k < n_per:
+            fd = 0.0 if disturbance is None else float(disturbance.force_at(t[k]))
+            state = stepper.step(out.command, fd)
+    return Trace(t_s=t, setpoint_m=rec['r'], position_m=rec['y'], command_v=rec['u'],
+                 velocity_m_s=rec['v'], pressure_1_pa=rec['p1'], pressure_2_pa=rec['p2'],
+                 saturated=sat)
