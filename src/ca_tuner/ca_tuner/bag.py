@@ -329,10 +329,12 @@ def read_messages(
 def messages_to_trace(bag: BagMessages) -> Trace:
     """Turn a bag's episode topics into a :class:`~ca_tuner.trace.Trace` on the state grid.
 
-    The setpoint in force at a state is the last setpoint logged at or before that state
-    (zero-order hold in log time); commands and controller diagnostics are matched to the
-    state by header stamp (a command carries its state's stamp, DESIGN §1). Samples before
-    the first setpoint are dropped.
+    The setpoint of a state is the one the controller used for it: ``controller_state.setpoint``
+    with that state's stamp, where the bag has it. Elsewhere it is the last setpoint logged at
+    or before that state (zero-order hold in log time). Over ROS a setpoint reaches the
+    controller some time after it was logged, so the first rule is the exact one for our bags.
+    Commands and diagnostics are matched to the state by header stamp (a command carries its
+    state's stamp, DESIGN §1). Samples with no setpoint in force are dropped.
     """
     states = bag.topics['state']
     if not states:
@@ -347,11 +349,12 @@ def messages_to_trace(bag: BagMessages) -> Trace:
     sp_log = np.array([lt for lt, _ in setpoints], dtype=np.int64)
     sp_pos = np.array([m.position for _, m in setpoints], dtype=float)
     idx = np.searchsorted(sp_log, log_s, side='right') - 1
-    keep = idx >= 0
+    r_zoh = np.where(idx >= 0, sp_pos[np.maximum(idx, 0)], np.nan)
+    diags = {stamp_ns(m.header): m for _, m in bag.topics['controller_state']}
+    r_used = np.array([getattr(diags.get(int(s)), 'setpoint', np.nan) for s in t], dtype=float)
+    r_all = np.where(np.isfinite(r_used), r_used, r_zoh)
+    keep = np.isfinite(r_all)
     cmd_by_stamp = {stamp_ns(m.header): m.voltage for _, m in bag.topics['valve_command']}
-    sat_by_stamp = {
-        stamp_ns(m.header): bool(m.saturated) for _, m in bag.topics['controller_state']
-    }
     order = np.argsort(t[keep], kind='stable')
     t_k = t[keep][order]
     # drop repeated stamps (a re-published state) so that time is strictly increasing
@@ -364,13 +367,14 @@ def messages_to_trace(bag: BagMessages) -> Trace:
     stamps = t[sel]
     return Trace(
         t_s=(stamps - stamps[0]) * 1e-9,
-        setpoint_m=sp_pos[idx[sel]],
+        setpoint_m=r_all[sel],
         position_m=np.array([m.position for m in msgs], dtype=float),
         command_v=np.array([cmd_by_stamp.get(int(s), np.nan) for s in stamps], dtype=float),
         velocity_m_s=np.array([m.velocity for m in msgs], dtype=float),
         pressure_1_pa=np.array([m.pressure_1 for m in msgs], dtype=float),
         pressure_2_pa=np.array([m.pressure_2 for m in msgs], dtype=float),
-        saturated=np.array([sat_by_stamp.get(int(s), False) for s in stamps], dtype=bool),
+        saturated=np.array([bool(getattr(diags.get(int(s)), 'saturated', False))
+                            for s in stamps], dtype=bool),
     )
 
 

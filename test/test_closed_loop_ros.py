@@ -1,0 +1,59 @@
+"""The closed loop over ROS (plant_sim + controller processes, lockstep) against the core loop.
+
+The same controller, gains and plant run once through the nodes and once through
+``ca_tuner.closed_loop.simulate_scalar``; the step metrics must agree within the stated
+tolerances. The loops are the same up to when the setpoint change reaches the controller (a
+separate topic, so 0-2 control periods later over ROS), hence tolerances of a few periods.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from ca_tuner.bag import read_trace
+from ca_tuner.closed_loop import Profile, simulate_scalar
+from ca_tuner.episode_node import EpisodeRunner, step_profile
+from ca_tuner.metrics import step_metrics
+from it2flc_controller.controller import ControllerConfig
+from pneu_plant_sim.params import PlantParams
+
+HOLD_S, STEP_M, RUN_S = 0.1, 0.1, 0.8
+#: |ROS - core| allowed: a few 1 ms periods of setpoint delay
+TOL = {'rise_time_s': 0.004, 'settling_time_s': 0.02, 'overshoot_pct': 0.5,
+       'steady_state_error_m': 2e-4}
+
+
+@pytest.mark.parametrize('gains', [dict(), dict(kp=6.7, kd=0.18, ka=60.0, k_pf=0.025)],
+                         ids=['defaults', 'pressure-feedback'])
+def test_ros_step_matches_core_loop(spawn, tmp_path, gains) -> None:
+    """A 0.1 m step over ROS in lockstep meets the core loop's figures within TOL."""
+    import rclpy
+
+    spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep'],
+                label='plant')
+    args = ['--ros-args', '-p', 'use_sim_time:=true']
+    for k, v in gains.items():
+        args += ['-p', f'{k}:={v}']
+    spawn.start('it2flc_controller', 'controller', args, label='controller')
+    rclpy.init()
+    runner = EpisodeRunner('', use_sim_time=True)
+    try:
+        runner.wait_for_axis(30.0)
+        runner.reset_axis()
+        res = runner.run_episode(step_profile(0.0, STEP_M, HOLD_S), RUN_S, tmp_path / 'bag',
+                                 step_size_m=STEP_M)
+    finally:
+        runner.close()
+        rclpy.try_shutdown()
+    assert res.completed, res.message
+    trace = read_trace(res.bag)
+    ros = step_metrics(trace.t_s, trace.setpoint_m, trace.position_m, trace.command_v)
+    core_trace = simulate_scalar(ControllerConfig(**gains), PlantParams.nominal(),
+                                 Profile.step(STEP_M, HOLD_S), RUN_S)
+    core = step_metrics(core_trace.t_s, core_trace.setpoint_m, core_trace.position_m,
+                        core_trace.command_v)
+    for name, tol in TOL.items():
+        assert abs(getattr(ros, name) - getattr(core, name)) <= tol, (
+            name, getattr(ros, name), getattr(core, name))
+    assert ros.ise_m2s == pytest.approx(core.ise_m2s, rel=0.05)
+    assert ros.overshoot_pct < 10.0 and ros.settling_time_s < 0.6  # a sane step at all
