@@ -10,8 +10,8 @@ PYTEST=(python -m pytest --import-mode=importlib -p no:cacheprovider -q -ra --ti
 job="${1:-pytest}"; shift || true
 case "$job" in
   pytest) exec "${PYTEST[@]}" "${UNIT[@]}" test "$@" ;;
-  pytest-unit) exec "${PYTEST[@]}" "${UNIT[@]}" "$@" ;;
-  pytest-system) exec "${PYTEST[@]}" test "$@" ;;
+  pytest-unit) if [ $# -gt 0 ]; then exec "${PYTEST[@]}" "$@"; else exec "${PYTEST[@]}" "${UNIT[@]}"; fi ;;
+  pytest-system) if [ $# -gt 0 ]; then exec "${PYTEST[@]}" "$@"; else exec "${PYTEST[@]}" test; fi ;;
   demo) exec python scripts/demo.py "$@" ;;
   bench) exec python bench/run_all.py "$@" ;;
   *) echo "scripts/run.sh: unknown job $job" >&2; exit 2 ;;

@@ -86,6 +86,7 @@ class ControllerNode(Node):
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
         self.fault_count = 0
+        self.refused_setpoints = 0
         self._warned: dict[int, float] = {}
         self._cmd = ValveCommand()
         self._diag = ControllerState()
@@ -123,12 +124,13 @@ class ControllerNode(Node):
     def _on_setpoint(self, msg: PositionSetpoint) -> None:
         if not math.isfinite(msg.position) or abs(msg.position) > self._node_cfg[
                 'max_abs_position_m']:
+            self.refused_setpoints += 1
+            keep = 'keeping the last' if self._setpoint is not None else 'still none: 0 V'
             self.get_logger().warn(f'refused setpoint {msg.position!r} m (non-finite or beyond '
-                                   f"{self._node_cfg['max_abs_position_m']} m); keeping the last",
+                                   f"{self._node_cfg['max_abs_position_m']} m); {keep} "
+                                   f'({self.refused_setpoints} refused so far)',
                                    throttle_duration_sec=1.0)
-            self._setpoint_refused = True
             return
-        self._setpoint_refused = False
         self._setpoint = float(msg.position)
 
     def _state_problem(self, msg: ActuatorState, stamp_ns: int) -> int:
@@ -140,7 +142,7 @@ class ControllerNode(Node):
                 or not (0.0 <= msg.pressure_2 <= cfg['max_pressure_pa'])):
             return S.SAFE_NONFINITE_STATE
         if self._setpoint is None:
-            return S.SAFE_NO_SETPOINT
+            return S.SAFE_NONFINITE_SETPOINT if self.refused_setpoints else S.SAFE_NO_SETPOINT
         age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
         if age > cfg['stale_timeout_s']:
             return S.SAFE_STALE_STATE
@@ -181,6 +183,7 @@ class ControllerNode(Node):
         d.z_lower, d.z_upper, d.pressure_feedback = out.z_lower, out.z_upper, out.pressure_term
         d.command_unsaturated, d.command, d.saturated = out.cmd_unsat, out.command, out.saturated
         d.safe_reason, d.fault_count = note, self.fault_count
+        d.refused_setpoints = self.refused_setpoints
         self._diag_pub.publish(d)
 
     # ------------------------------------------------------------------ safe state
@@ -188,7 +191,7 @@ class ControllerNode(Node):
             S.SAFE_STALE_STATE: 'state older than the stale timeout',
             S.SAFE_NONFINITE_STATE: 'state with NaN/inf or absurd values',
             S.SAFE_NONFINITE_OUTPUT: 'controller computed a non-finite command',
-            S.SAFE_NONFINITE_SETPOINT: 'setpoint refused'}
+            S.SAFE_NONFINITE_SETPOINT: 'only refused setpoints received so far'}
 
     def _publish_safe(self, header: Any, reason: int, position: float = math.nan) -> None:
         """Command 0 V (closed valve) and say why."""
@@ -210,6 +213,7 @@ class ControllerNode(Node):
         d.command_unsaturated = d.command = 0.0
         d.saturated = False
         d.safe_reason, d.fault_count = reason, self.fault_count
+        d.refused_setpoints = self.refused_setpoints
         self._diag_pub.publish(d)
 
     def _on_stale_timer(self) -> None:

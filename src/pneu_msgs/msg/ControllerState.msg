@@ -13,10 +13,11 @@ float64 command              # command sent to the valve [V]
 bool saturated               # true if the command was clipped to the output limits
 uint8 safe_reason            # why the command was forced to 0 V, see SAFE_* below (0: normal step)
 uint32 fault_count           # number of steps forced to 0 V since the node started
+uint32 refused_setpoints     # number of setpoints refused (NaN/inf or beyond the position limit) since start
 uint8 SAFE_NONE = 0
 uint8 SAFE_NO_SETPOINT = 1       # no setpoint received yet
 uint8 SAFE_STALE_STATE = 2       # no state within the stale-state timeout
 uint8 SAFE_NONFINITE_STATE = 3   # state had NaN/inf or out-of-range values
-uint8 SAFE_NONFINITE_SETPOINT = 4
+uint8 SAFE_NONFINITE_SETPOINT = 4 # only refused (NaN/inf/absurd) setpoints received so far
 uint8 SAFE_NONFINITE_OUTPUT = 5  # controller computed a non-finite command
 uint8 SAFE_CLOCK_JUMP = 6        # note, not 0 V: state stamp went backwards, filters reset, command computed from the reset state

@@ -187,15 +187,19 @@ class PlantSimNode(Node):
         else:
             self._refused = False
             self._u = u
-            self._last_valid_ns = self._t_ns
+            self._last_valid_ns = self._clock_ns()
         if self._clock_pub is not None:
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if stamp == self._t_ns:
                 self._advance()
 
+    def _clock_ns(self) -> int:
+        """The sim's clock: sim time in lockstep, the node's (wall) clock in real time."""
+        return self._t_ns if self._clock_pub is not None else self.get_clock().now().nanoseconds
+
     def _command_in_force(self) -> float:
         """The voltage applied over the next period, after the watchdog rule."""
-        late = self._t_ns - self._last_valid_ns > round(self._cfg['watchdog_s'] * 1e9)
+        late = self._clock_ns() - self._last_valid_ns > round(self._cfg['watchdog_s'] * 1e9)
         if late and not self._watchdog:
             self.watchdog_events += 1
             self.get_logger().warn(
@@ -253,7 +257,7 @@ class PlantSimNode(Node):
         x0 = initial_state(self._cfg['params'], float(self._cfg['initial_position']))
         self._stepper.reset(x0)
         self._u = 0.0
-        self._last_valid_ns = self._t_ns
+        self._last_valid_ns = self._clock_ns()
         self._refused = False
         self._watchdog = False
         response.success = True
