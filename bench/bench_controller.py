@@ -7,7 +7,9 @@ Run from the repository root::
 Prints, in one table, microseconds per single controller step (the ROS node's path) and
 batched FLS evaluations per second, each beside a straightforward numpy Karnik-Mendel
 implementation (plain loops over numpy arrays: fuzzify, fire nine rules, sort, iterate KM)
-measured in the same run, with the ratio. Timings are the best of several repeats on one core.
+measured in the same run, with the ratio; and the microseconds per ``BatchController.step``
+call of the compiled engine (``engine='fast'``) for tuner-sized batches (20 and 640 members)
+beside the numpy reference engine. Timings are the best of several repeats on one core.
 """
 
 from __future__ import annotations
@@ -109,6 +111,15 @@ def scalar_us(make: Callable[[], object], n: int, repeat: int) -> float:
     return best_time(run, repeat) / n * 1e6
 
 
+def batch_steps(bc: BatchController, y: np.ndarray, n: int) -> None:
+    """``n`` steps of ``bc`` from a reset (1 ms apart, setpoint 0.1 m, positions ``y``)."""
+    bc.reset()
+    p = np.full(bc.n, P0)
+    r = np.full(bc.n, 0.1)
+    for k in range(n):
+        bc.step(k * 1e-3, r, y, p, p)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--quick', action='store_true', help='fewer samples (smoke test)')
@@ -161,18 +172,25 @@ def main() -> None:
     rows.append(('compiled_eval_batch, 5 levels [eval/s]', n_batch / t, 'numpy KM FLS loop',
                  naive_fls, True))
     n_ctrl = n_batch // 4
-    bc = BatchController.from_arrays(cfg, n_ctrl, kp=rng.uniform(2, 20, n_ctrl),
-                                     kd=rng.uniform(0.05, 0.5, n_ctrl))
     yb = rng.uniform(-0.05, 0.05, n_ctrl)
-    clock = [0.0]
-
-    def batch_step() -> None:
-        clock[0] += 1e-3
-        bc.step(clock[0], 0.1, yb, P0, P0)
-
-    t = best_time(batch_step, repeat)
-    rows.append((f'BatchController.step (B={n_ctrl}) [member-steps/s]', n_ctrl / t,
-                 'numpy KM FLS loop', naive_fls, True))
+    for engine in ('fast', 'reference'):
+        bc = BatchController.from_arrays(cfg, n_ctrl, kp=rng.uniform(2, 20, n_ctrl),
+                                         kd=rng.uniform(0.05, 0.5, n_ctrl), engine=engine)
+        t = best_time(lambda bc=bc: batch_steps(bc, yb, 10), repeat)
+        rows.append((f'BatchController.step {engine} (B={n_ctrl}) [member-steps/s]',
+                     10 * n_ctrl / t, 'numpy KM FLS loop', naive_fls, True))
+    # per-call cost of a tuner-sized batch (20 candidates, x 32 Table 1 corners)
+    n_calls = 500 if args.quick else 5000
+    for b in (20, 640):
+        us = {}
+        for engine in ('fast', 'reference'):
+            bc = BatchController.from_arrays(cfg, b, kp=rng.uniform(2, 20, b),
+                                             kd=rng.uniform(0.05, 0.5, b), engine=engine)
+            yb_b = rng.uniform(-0.05, 0.05, b)
+            us[engine] = best_time(lambda bc=bc, y=yb_b: batch_steps(bc, y, n_calls),
+                                   repeat) / n_calls * 1e6
+        rows.append((f'BatchController.step fast (B={b}) [us/call]', us['fast'],
+                     'reference engine', us['reference'], False))
 
     print(f'it2flc_controller benchmark  ({platform.python_implementation()} '
           f'{platform.python_version()}, numpy {np.__version__}, '

@@ -6,10 +6,12 @@ Usage (from the repository root, after ``source scripts/env.sh``)::
     python bench/bench_tuning.py --quick    # a few generations, extrapolated (labelled)
 
 Each run is the cultural algorithm (Table 3 defaults) on the batched cost of
-``ca_tuner.cost.make_cost`` (3 s step of 0.1 m, 1 ms period). Beside it, measured in the same
-process: one generation evaluated by a plain per-member Python loop of ``Controller`` +
-``PlantStepper`` (``ca_tuner.closed_loop.simulate_scalar``), and by the batched loop with the
-controller package's ``BatchController`` (``engine='reference'``), with the ratios.
+``ca_tuner.cost.make_cost`` (3 s step of 0.1 m, 1 ms period), whose closed loop steps the
+controller package's ``BatchController`` with its compiled engine (``engine='fast'``). Beside
+it, measured in the same process: one generation evaluated by a plain per-member Python loop of
+``Controller`` + ``PlantStepper`` (``ca_tuner.closed_loop.simulate_scalar``), and by the
+batched loop with ``BatchController``'s numpy engine (``engine='reference'``), with the
+ratios.
 """
 
 from __future__ import annotations
@@ -94,13 +96,14 @@ def main() -> None:
         scalar, reference = one_generation_baselines(plants, n_scalar, t_end)
         print(f'\n[{mode}: {len(plants)} plant set(s), {20 * len(plants)} closed loops per '
               f'generation]')
-        print(f'  CA run (fast batched engine): {total:8.2f} s   ({label}; best cost {fun:.4g})')
-        print(f'  per generation:  fast batched {per_gen:8.3f} s')
-        print(f'                   BatchController batched {reference:8.3f} s   '
+        print(f'  CA run (BatchController fast engine): {total:8.2f} s   ({label}; '
+              f'best cost {fun:.4g})')
+        print(f'  per generation:  batched, fast engine {per_gen:8.3f} s')
+        print(f'                   batched, reference engine {reference:8.3f} s   '
               f'(x{reference / per_gen:.1f})')
         print(f'                   scalar Controller+PlantStepper loop {scalar:8.3f} s   '
               f'(x{scalar / per_gen:.1f}; timed on {n_scalar} of {20 * len(plants)} runs)')
-        print(f'  => full run with BatchController: {reference * (full_gens + 1):8.1f} s, '
+        print(f'  => full run with the reference engine: {reference * (full_gens + 1):8.1f} s, '
               f'with the scalar loop: {scalar * (full_gens + 1):8.1f} s (extrapolated)')
 
 

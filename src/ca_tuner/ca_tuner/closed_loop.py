@@ -18,15 +18,18 @@ a population times a set of plants (e.g. the 32 Table 1 corners) into one batch,
 ``i * P + j`` = config ``i`` on plant ``j``. Per period there is one
 :func:`~pneu_plant_sim.integrate.step_batch` call for the whole batch and one controller call:
 
-* ``engine='reference'``: :meth:`it2flc_controller.controller.BatchController.step`, the
-  controller package's own batched path;
-* ``engine='fast'`` (default when numba is available): a numba kernel of the same equations
-  (controller README, "Controller equations"), built from the controller package's public
-  constants (:func:`~it2flc_controller.controller.fls_from_config`, ``compile``,
-  :func:`~it2flc_controller.rules.stack_compiled`); it records the samples in the same call.
-  It equals the reference engine to rounding (``math.exp`` vs ``numpy.exp``), tested. Its
-  reason to exist is speed: ``BatchController.step`` costs about 160 us per call for 20
-  members (numpy call overhead), the plant ``step_batch`` 11 us; the kernel a few us.
+:meth:`it2flc_controller.controller.BatchController.step`, the controller package's own
+batched path; ``engine`` selects its engine (``BatchController(configs, engine=...)``):
+
+* ``engine='fast'`` (``'auto'`` when numba is available): the controller package's compiled
+  kernel (:mod:`it2flc_controller.fast`), about 9 us per call for 20 members;
+* ``engine='reference'``: its numpy path, about 160 us per call for 20 members (numpy call
+  overhead); equal to the fast one to rounding (tested in both packages).
+
+The controller equations live only in the controller package; this module adds the plant
+(about 11 us per :func:`~pneu_plant_sim.integrate.step_batch` call for 20 members) and the
+recording into preallocated ``(N + 1, B)`` arrays (``record='full'``: one ``(N + 1, B, 5)``
+array of the states, split into fields at the end).
 
 Setpoints are :class:`Profile` records relative to each member's initial position
 (``r(t) = x_0 + offset(t)``), so one profile serves every Table 1 corner, whose operating
@@ -50,10 +53,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.trace import Trace
-from it2flc_controller.controller import (BatchController, Controller, ControllerConfig,
-                                          fls_from_config)
+from it2flc_controller.controller import BatchController, Controller, ControllerConfig
 from it2flc_controller.errors import FuzzyError
-from it2flc_controller.rules import stack_compiled
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.integrate import (Disturbance, PlantStepper, SensorModel, choose_substeps,
                                       step_batch)
@@ -325,175 +326,6 @@ def _check_time(t_end_s: float, dt_s: float) -> int:
     return n
 
 
-# ------------------------------------------------------------------------- fast engine
-_KERNEL: Any = None
-
-
-def _kernel() -> Any:
-    """Compile (once, cached on disk) the numba controller-and-record kernel."""
-    global _KERNEL
-    if _KERNEL is not None:
-        return _KERNEL
-    import numba
-
-    @numba.njit(cache=True, error_model='numpy')
-    def ctrl_step(k: int, t: float, first: bool, dt: float, x: Any, xm: Any, x0: Any,
-                  off: float, cst: Any, fls: Any, ordl: Any, ordu: Any, st: Any,
-                  cmd: Any, rec_r: Any, rec_y: Any, rec_ym: Any, rec_u: Any,
-                  rec_sat: Any, hit: Any, full: bool, rec_v: Any, rec_p1: Any, rec_p2: Any,
-                  rec_xv: Any) -> None:  # pragma: no cover - compiled
-        # cst rows: 0 kp, 1 kd, 2 ka, 3 ki, 4 kt, 5 tau_d, 6 umin, 7 umax, 8 u_min, 9 u_max,
-        #           10 k_pf, 11 tau_w, 12 area, 13 pid, 14 aw, 15 meas, 16 x_stop
-        # st rows: 0 y_prev, 1 r_prev, 2 d, 3 f, 4 fhp, 5 w, 6 last cmd, 7 last unsat
-        # fls rows: 0-2 c1, 3-5 k1u, 6-8 k1l, 9-11 c2, 12-14 k2u, 15-17 k2l, 18-22 y_l,
-        #           23-27 y_u
-        nb = x.shape[0]
-        fl = np.empty(5)
-        fu = np.empty(5)
-        for b in range(nb):
-            r = x0[b] + off
-            y = xm[b, 0]
-            e = r - y
-            force = cst[12, b] * (xm[b, 2] - xm[b, 3])
-            meas = cst[15, b] > 0.5
-            pid = cst[13, b] > 0.5
-            w = st[5, b]
-            if first:
-                d = 0.0
-                fhp = 0.0
-            else:
-                ds = (st[0, b] - y) if meas else (e - (st[1, b] - st[0, b]))
-                d = (cst[5, b] * st[2, b] + ds) / (cst[5, b] + dt)
-                fhp = cst[11, b] / (cst[11, b] + dt) * (st[4, b] + force - st[3, b])
-                if pid:
-                    w = w + dt * cst[2, b] * cst[3, b] * e
-                    if cst[14, b] > 0.5:
-                        g = min(cst[4, b] * dt, 1.0)
-                        w = w + g * (st[6, b] - st[7, b])
-            if pid:
-                core = cst[2, b] * (cst[0, b] * e + cst[1, b] * d) + w
-            else:
-                x1 = min(max(cst[0, b] * e, cst[6, b]), cst[7, b])
-                x2 = min(max(cst[1, b] * d, cst[6, b]), cst[7, b])
-                au0 = math.exp(-((x1 - fls[0, b]) ** 2) * fls[3, b])
-                au1 = math.exp(-((x1 - fls[1, b]) ** 2) * fls[4, b])
-                au2 = math.exp(-((x1 - fls[2, b]) ** 2) * fls[5, b])
-                al0 = math.exp(-((x1 - fls[0, b]) ** 2) * fls[6, b])
-                al1 = math.exp(-((x1 - fls[1, b]) ** 2) * fls[7, b])
-                al2 = math.exp(-((x1 - fls[2, b]) ** 2) * fls[8, b])
-                bu0 = math.exp(-((x2 - fls[9, b]) ** 2) * fls[12, b])
-                bu1 = math.exp(-((x2 - fls[10, b]) ** 2) * fls[13, b])
-                bu2 = math.exp(-((x2 - fls[11, b]) ** 2) * fls[14, b])
-                bl0 = math.exp(-((x2 - fls[9, b]) ** 2) * fls[15, b])
-                bl1 = math.exp(-((x2 - fls[10, b]) ** 2) * fls[16, b])
-                bl2 = math.exp(-((x2 - fls[11, b]) ** 2) * fls[17, b])
-                fu[0] = au0 * bu0
-                fu[1] = au0 * bu1 + au1 * bu0
-                fu[2] = au0 * bu2 + au1 * bu1 + au2 * bu0
-                fu[3] = au1 * bu2 + au2 * bu1
-                fu[4] = au2 * bu2
-                fl[0] = al0 * bl0
-                fl[1] = al0 * bl1 + al1 * bl0
-                fl[2] = al0 * bl2 + al1 * bl1 + al2 * bl0
-                fl[3] = al1 * bl2 + al2 * bl1
-                fl[4] = al2 * bl2
-                # z_l: levels ascending by lower end; start with lower firings, switch
-                # one level at a time to the upper firing, keep the minimum.
-                num = 0.0
-                den = 0.0
-                for j in range(5):
-                    q = ordl[b, j]
-                    num += fl[q] * fls[18 + j, b]
-                    den += fl[q]
-                zl = num / den if den > 0.0 else math.inf
-                for j in range(5):
-                    q = ordl[b, j]
-                    dd = fu[q] - fl[q]
-                    num += dd * fls[18 + j, b]
-                    den += dd
-                    if den > 0.0:
-                        v = num / den
-                        if v < zl:
-                            zl = v
-                num = 0.0
-                den = 0.0
-                for j in range(5):
-                    q = ordu[b, j]
-                    num += fl[q] * fls[23 + j, b]
-                    den += fl[q]
-                zr = num / den if den > 0.0 else -math.inf
-                for j in range(5):
-                    q = ordu[b, j]
-                    dd = fu[q] - fl[q]
-                    num += dd * fls[23 + j, b]
-                    den += dd
-                    if den > 0.0:
-                        v = num / den
-                        if v > zr:
-                            zr = v
-                if zl == math.inf:
-                    zl = 0.0
-                    zr = 0.0
-                core = cst[2, b] * (0.5 * (zl + zr))
-            u = core - cst[10, b] * fhp
-            c = min(max(u, cst[8, b]), cst[9, b])
-            cmd[b] = c
-            st[0, b] = y
-            st[1, b] = r
-            st[2, b] = d
-            st[3, b] = force
-            st[4, b] = fhp
-            st[5, b] = w
-            st[6, b] = c
-            st[7, b] = u
-            rec_r[k, b] = r
-            rec_y[k, b] = x[b, 0]
-            rec_ym[k, b] = y
-            rec_u[k, b] = c
-            rec_sat[k, b] = c != u
-            if abs(x[b, 0]) >= cst[16, b]:
-                hit[b] = True
-            if full:
-                rec_v[k, b] = x[b, 1]
-                rec_p1[k, b] = x[b, 2]
-                rec_p2[k, b] = x[b, 3]
-                rec_xv[k, b] = x[b, 4]
-
-    _KERNEL = ctrl_step
-    return _KERNEL
-
-
-def _fast_constants(configs: Sequence[ControllerConfig], x_stop: Array
-                    ) -> tuple[Array, Array, NDArray[np.intp], NDArray[np.intp]]:
-    """Per-member constant arrays of the kernel; distinct configs are compiled once."""
-    cache: dict[int, Any] = {}
-    compiled = []
-    for c in configs:
-        key = id(c)
-        if key not in cache:
-            cache[key] = fls_from_config(c).compile()
-        compiled.append(cache[key])
-    s = stack_compiled(compiled)
-    fls = np.ascontiguousarray(np.concatenate(
-        [s.c1, s.k1u, s.k1l, s.c2, s.k2u, s.k2l, s.y_l, s.y_u], axis=1).T)
-    cst = np.array([[c.kp, c.kd, c.ka, c.ki, c.kt, c.tau_d, c.universe_min, c.universe_max,
-                     c.u_min, c.u_max, c.k_pf, c.tau_w, c.piston_area_m2,
-                     float(c.controller_type == 'pid'),
-                     float(c.antiwindup_strategy == 'back_calculation'),
-                     float(c.derivative_on == 'measurement'), 0.0] for c in configs]).T
-    cst[16] = x_stop
-    return (np.ascontiguousarray(cst), fls, np.ascontiguousarray(s.order_l),
-            np.ascontiguousarray(s.order_u))
-
-
-def _numba_available() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:  # pragma: no cover - numba is a dependency of pneu_plant_sim
-        return False
-    return True
-
-
 # ------------------------------------------------------------------------------ batched
 def simulate_closed_loop(
     controllers: ControllersInput,
@@ -517,7 +349,7 @@ def simulate_closed_loop(
     ----------
     controllers : ControllerConfig, sequence of ControllerConfig or BatchController
         One config per member (or one shared by all plant sets). A :class:`BatchController`
-        is reset and stepped as is (``engine`` must then be ``'auto'`` or ``'reference'``).
+        is reset and stepped as is, with its own engine (``engine`` must then be ``'auto'``).
     params : PlantParams, sequence of PlantParams or ParamArrays
         One plant parameter set per member (or one shared by all controllers).
     profile : Profile
@@ -540,8 +372,8 @@ def simulate_closed_loop(
     substeps : int, optional
         RK4 substeps per period (default :func:`~pneu_plant_sim.integrate.choose_substeps`).
     engine : {'auto', 'fast', 'reference'}
-        Controller path (module docstring); ``'auto'`` is ``'fast'`` for configs when numba
-        is available, else ``'reference'``.
+        Engine of the :class:`BatchController` built from the configs (module docstring);
+        ``'auto'`` is ``'fast'`` when numba is available, else ``'reference'``.
     record : {'minimal', 'full'}
         ``'minimal'`` skips velocity, pressures and spool (less memory for large batches).
 
@@ -566,8 +398,9 @@ def simulate_closed_loop(
         raise TunerError(msg)
     batch_ctrl: BatchController | None = None
     if isinstance(controllers, BatchController):
-        if engine == 'fast':
-            msg = 'engine=fast takes configs; a BatchController runs with engine=reference'
+        if engine != 'auto':
+            msg = (f'engine={engine} takes configs; a BatchController runs with its own '
+                   f'engine ({controllers.engine!r}): pass engine=auto')
             raise TunerError(msg)
         batch_ctrl = controllers
         configs: list[ControllerConfig] = list(controllers.configs)
@@ -587,75 +420,74 @@ def simulate_closed_loop(
     if len(configs) != b:
         msg = f'got {len(configs)} controllers for {b} plant parameter sets'
         raise TunerError(msg)
-    use_fast = engine == 'fast' or (engine == 'auto' and batch_ctrl is None
-                                    and _numba_available())
     try:
         n_sub = choose_substeps(batch, dt_s) if substeps is None else int(substeps)
     except PlantError as err:
         raise TunerError(*err.args) from err
+    try:
+        ctrl = batch_ctrl if batch_ctrl is not None else BatchController(configs, engine=engine)
+    except FuzzyError as err:
+        raise TunerError(*err.args) from err
     x = _initial_states(batch, initial_position, x0)
     x_init = x[:, X].copy()
     t = np.arange(n_per + 1) * dt_s
-    off = profile.offset(t)
-    fd_t = np.zeros(n_per + 1) if disturbance is None else disturbance.force_at(t)
+    t_list = t.tolist()
+    fd_t = (np.zeros(n_per + 1) if disturbance is None else disturbance.force_at(t)).tolist()
     fd = np.zeros(b)
     gen = None
     if sensor is not None:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     shape = (n_per + 1, b)
-    rec_r = np.empty(shape)
-    rec_y = np.empty(shape)
-    rec_ym = np.empty(shape)
+    # recordings: the setpoint is known up front; with record='full' one copy of the whole
+    # state per period into an (N + 1, B, 5) array, else only the position
+    rec_r = x_init[None, :] + profile.offset(t)[:, None]
+    rec_x = np.empty((n_per + 1, b, N_STATE)) if record == 'full' else None
+    rec_y = np.empty(shape) if rec_x is None else None
+    rec_ym = np.empty(shape) if sensor is not None else None
     rec_u = np.empty(shape)
-    rec_sat = np.zeros(shape, dtype=bool)
-    full = record == 'full'
-    extra = [np.empty(shape) if full else np.empty((1, 1)) for _ in range(4)]
-    hit = np.zeros(b, dtype=bool)
+    rec_sat = np.empty(shape, dtype=bool)
     u_limits = np.array([[c.u_min, c.u_max] for c in configs])
 
-    if use_fast:
-        kernel = _kernel()
-        cst, fls, ordl, ordu = _fast_constants(configs, batch.x_stop)
-        st = np.zeros((8, b))
-        cmd = np.zeros(b)
-        for k in range(n_per + 1):
-            xm = x if sensor is None else sensor.apply(x, gen)
-            kernel(k, t[k], k == 0, dt_s, x, xm, x_init, off[k], cst, fls, ordl, ordu, st,
-                   cmd, rec_r, rec_y, rec_ym, rec_u, rec_sat, hit, full, *extra)
-            if k < n_per:
-                fd[:] = fd_t[k]
-                step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
-    else:
-        ctrl = batch_ctrl if batch_ctrl is not None else BatchController(configs)
-        ctrl.reset()
-        for k in range(n_per + 1):
-            xm = x if sensor is None else sensor.apply(x, gen)
-            r = x_init + off[k]
-            try:
-                out = ctrl.step(t[k], r, xm[:, X], xm[:, P1], xm[:, P2])
-            except FuzzyError as err:
-                raise TunerError(*err.args) from err
-            cmd = np.ascontiguousarray(out.command, dtype=np.float64)
-            rec_r[k] = r
-            rec_y[k] = x[:, X]
-            rec_ym[k] = xm[:, X]
-            rec_u[k] = cmd
-            rec_sat[k] = out.saturated
-            hit |= np.abs(x[:, X]) >= batch.x_stop
-            if full:
-                extra[0][k] = x[:, V]
-                extra[1][k] = x[:, P1]
-                extra[2][k] = x[:, P2]
-                extra[3][k] = x[:, XV]
-            if k < n_per:
-                fd[:] = fd_t[k]
-                step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
+    ctrl.reset()
+    step = ctrl.step
+    # x is updated in place by the plant, so its column views stay valid
+    y_true = x[:, X]
+    y_m, p1_m, p2_m = y_true, x[:, P1], x[:, P2]
+    fd_now = 0.0
+    for k in range(n_per + 1):
+        if gen is not None:
+            xm = sensor.apply(x, gen)  # type: ignore[union-attr]
+            y_m, p1_m, p2_m = xm[:, X], xm[:, P1], xm[:, P2]
+            rec_ym[k] = y_m  # type: ignore[index]
+        try:
+            out = step(t_list[k], rec_r[k], y_m, p1_m, p2_m)
+        except FuzzyError as err:
+            raise TunerError(*err.args) from err
+        cmd = out.command
+        rec_u[k] = cmd
+        rec_sat[k] = out.saturated
+        if rec_x is not None:
+            rec_x[k] = x
+        else:
+            rec_y[k] = y_true  # type: ignore[index]
+        if k < n_per:
+            if fd_t[k] != fd_now:
+                fd_now = fd_t[k]
+                fd[:] = fd_now
+            step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
+    extra: list[Array | None] = [None] * 4
+    if rec_x is not None:
+        rec_y = np.ascontiguousarray(rec_x[:, :, X])
+        extra = [np.ascontiguousarray(rec_x[:, :, i]) for i in (V, P1, P2, XV)]
+        del rec_x
+    assert rec_y is not None
+    hit = (np.abs(rec_y) >= batch.x_stop).any(axis=0)
     return ClosedLoopResult(
-        t_s=t, setpoint_m=rec_r, position_m=rec_y, measured_m=rec_ym if sensor else rec_y,
+        t_s=t, setpoint_m=rec_r, position_m=rec_y,
+        measured_m=rec_y if rec_ym is None else rec_ym,
         command_v=rec_u, saturated=rec_sat, hit_stop=hit, initial_position_m=x_init,
-        dt_s=float(dt_s), u_limits=u_limits,
-        velocity_m_s=extra[0] if full else None, pressure_1_pa=extra[1] if full else None,
-        pressure_2_pa=extra[2] if full else None, spool_m=extra[3] if full else None)
+        dt_s=float(dt_s), u_limits=u_limits, velocity_m_s=extra[0], pressure_1_pa=extra[1],
+        pressure_2_pa=extra[2], spool_m=extra[3])
 
 
 # ------------------------------------------------------------------------------- scalar

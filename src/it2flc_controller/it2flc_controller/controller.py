@@ -52,9 +52,9 @@ from .rules import (N_LEVELS, N_SETS, IT2FLS, CompiledFLS, StackedFLS, compiled_
                     compiled_eval_batch, stack_compiled)
 from .sets import GaussianUncertainStd
 
-__all__ = ['ANTIWINDUP_STRATEGIES', 'CONTROLLER_TYPES', 'DERIVATIVE_SOURCES', 'PARAM_RANGES',
-           'BatchController', 'BatchOutput', 'Controller', 'ControllerConfig', 'ParamRange',
-           'StepOutput', 'fls_from_config']
+__all__ = ['ANTIWINDUP_STRATEGIES', 'CONTROLLER_TYPES', 'DERIVATIVE_SOURCES', 'ENGINES',
+           'PARAM_RANGES', 'BatchController', 'BatchOutput', 'Controller', 'ControllerConfig',
+           'ParamRange', 'StepOutput', 'fls_from_config']
 
 CONTROLLER_TYPES = ('it2', 't1', 'pid')
 DERIVATIVE_SOURCES = ('measurement', 'error')
@@ -512,6 +512,26 @@ class Controller:
         return out
 
 
+ENGINES = ('auto', 'fast', 'reference')
+
+
+def _load_fast(engine: str) -> Any:
+    """The :mod:`.fast` module for ``engine`` ('fast', or 'auto' with numba), else None."""
+    if engine not in ENGINES:
+        msg = f'engine={engine!r} is not one of {ENGINES!r}'
+        raise FuzzyError(msg)
+    if engine == 'reference':
+        return None
+    try:
+        from . import fast
+    except ImportError as err:
+        if engine == 'auto':
+            return None
+        msg = f"engine='fast' needs numba, which does not import: {err}"
+        raise FuzzyError(msg) from err
+    return fast
+
+
 class BatchOutput(NamedTuple):
     """Result of one :meth:`BatchController.step`: the fields of :class:`StepOutput` as (B,)
     arrays."""
@@ -533,12 +553,26 @@ class BatchController:
     :class:`Controller` member by member (up to ``numpy.exp`` vs ``math.exp`` rounding,
     < 1e-12 in the tests).
 
+    Two engines compute the same equations:
+
+    * ``'reference'``: numpy operations on (B,) arrays (about 160 us per step for 20 members,
+      numpy call overhead);
+    * ``'fast'``: the compiled kernel :func:`it2flc_controller.fast.batch_step` (numba) on
+      preallocated arrays, a few us per step; equal to the reference to rounding (tests).
+
     Parameters
     ----------
     configs : ControllerConfig or sequence of ControllerConfig
         One config per member, or one config shared by ``n`` members.
     n : int, optional
         Number of members when ``configs`` is a single config.
+    engine : {'auto', 'fast', 'reference'}
+        ``'auto'`` is ``'fast'`` when numba imports, else ``'reference'``.
+
+    Raises
+    ------
+    FuzzyError
+        Bad member counts or configs, an unknown engine, or ``engine='fast'`` without numba.
 
     Examples
     --------
@@ -551,7 +585,7 @@ class BatchController:
     """
 
     def __init__(self, configs: ControllerConfig | Sequence[ControllerConfig],
-                 n: int | None = None) -> None:
+                 n: int | None = None, engine: str = 'auto') -> None:
         if isinstance(configs, ControllerConfig):
             if n is None or n < 1:
                 msg = f'n={n!r} must be a positive member count for a single config'
@@ -562,16 +596,18 @@ class BatchController:
             if len(configs) == 0 or (n is not None and n != len(configs)):
                 msg = f'got {len(configs)!r} configs for n={n!r} members'
                 raise FuzzyError(msg)
+        self._fast: Any = _load_fast(engine)
         self.set_configs(configs)
         self.reset()
 
     @classmethod
-    def from_arrays(cls, base: ControllerConfig, n: int, **arrays: npt.ArrayLike
-                    ) -> BatchController:
+    def from_arrays(cls, base: ControllerConfig, n: int, *, engine: str = 'auto',
+                    **arrays: npt.ArrayLike) -> BatchController:
         """Members that differ from ``base`` in the given fields.
 
         ``arrays[name]`` has shape (n,) for a scalar field or (n, k) for a tuple field, e.g.
-        ``from_arrays(base, 20, kp=kp, kd=kd, ka=ka)`` for a population of the tuner.
+        ``from_arrays(base, 20, kp=kp, kd=kd, ka=ka)`` for a population of the tuner;
+        ``engine`` as for the constructor.
         """
         cols = {k: np.asarray(v) for k, v in arrays.items()}
         for k, v in cols.items():
@@ -580,12 +616,17 @@ class BatchController:
                 raise FuzzyError(msg)
         configs = [base.replace(**{k: (tuple(v[i]) if v.ndim > 1 else v[i].item())
                                    for k, v in cols.items()}) for i in range(n)]
-        return cls(configs)
+        return cls(configs, engine=engine)
 
     @property
     def n(self) -> int:
         """Number of members B."""
         return len(self._configs)
+
+    @property
+    def engine(self) -> str:
+        """The engine in use, ``'fast'`` or ``'reference'``."""
+        return 'reference' if self._fast is None else 'fast'
 
     @property
     def configs(self) -> tuple[ControllerConfig, ...]:
@@ -598,7 +639,17 @@ class BatchController:
         if hasattr(self, '_configs') and len(configs) != len(self._configs):
             msg = f'got {len(configs)!r} configs for {len(self._configs)!r} members'
             raise FuzzyError(msg)
-        consts = [_consts(c) for c in configs]
+        for c in configs:
+            if not isinstance(c, ControllerConfig):
+                msg = f'config={c!r} is not a ControllerConfig'
+                raise FuzzyError(msg)
+        if self._fast is not None:
+            packed = self._fast.pack_constants(configs)
+            self._configs, self._k = configs, packed
+            return
+        cache: dict[int, _Consts] = {}
+        consts = [cache[id(c)] if id(c) in cache else cache.setdefault(id(c), _consts(c))
+                  for c in configs]
 
         def col(name: str) -> np.ndarray:
             return np.array([getattr(k, name) for k in consts], dtype=float)
@@ -616,6 +667,14 @@ class BatchController:
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Reset all members, or those where the boolean ``mask`` (B,) is true."""
         b = self.n
+        if self._fast is not None:
+            if mask is None or not hasattr(self, '_state'):
+                f = self._fast
+                self._state = np.zeros((f.N_STATE, b))
+                self._in = np.zeros((f.N_IN, b))
+            if mask is not None:
+                self._fast.reset_state(self._state, np.asarray(mask, dtype=bool))
+            return
         if mask is None or not hasattr(self, '_t'):
             self._t = np.full(b, np.nan)
             self._y = np.zeros(b)
@@ -636,6 +695,8 @@ class BatchController:
     @property
     def integral(self) -> np.ndarray:
         """PID integral states ``w`` [V], shape (B,)."""
+        if self._fast is not None:
+            return self._state[6].copy()
         return self._w.copy()
 
     def step(self, t_s: npt.ArrayLike, r: npt.ArrayLike, y: npt.ArrayLike, p1: npt.ArrayLike,
@@ -646,8 +707,50 @@ class BatchController:
         Raises
         ------
         FuzzyError
-            On non-finite inputs or if any member's time goes backwards (nothing changes).
+            On non-finite inputs, inputs that do not broadcast to (B,), or if any member's
+            time goes backwards (nothing changes).
         """
+        if self._fast is not None:
+            return self._step_fast(t_s, r, y, p1, p2)
+        return self._step_reference(t_s, r, y, p1, p2)
+
+    def _step_fast(self, t_s: npt.ArrayLike, r: npt.ArrayLike, y: npt.ArrayLike,
+                   p1: npt.ArrayLike, p2: npt.ArrayLike) -> BatchOutput:
+        """:meth:`step` with the compiled kernel: inputs copied into a preallocated (5, B)
+        buffer (numpy broadcasting), one kernel call, outputs in fresh arrays."""
+        inp = self._in
+        try:
+            inp[0] = t_s
+            inp[1] = r
+            inp[2] = y
+            inp[3] = p1
+            inp[4] = p2
+        except (TypeError, ValueError) as err:
+            msg = f'controller inputs do not broadcast to ({self.n!r},): {err}'
+            raise FuzzyError(msg) from err
+        out = np.empty((7, inp.shape[1]))
+        sat = np.empty(inp.shape[1], dtype=np.bool_)
+        k = self._k
+        status = self._fast.batch_step(inp, k.cst, k.fls, k.order_l, k.order_u, self._state,
+                                       out, sat)
+        if status:
+            self._raise_status(status)
+        cmd, unsat, e, d, zl, zr, pt = out
+        return BatchOutput(cmd, unsat, sat, e, d, zl, zr, pt)
+
+    def _raise_status(self, status: int) -> None:
+        """Translate a nonzero :func:`~it2flc_controller.fast.batch_step` status."""
+        if status > 0:
+            msg = 'non-finite controller input in t_s, r, y, p1 or p2'
+            raise FuzzyError(msg)
+        i = -status - 1
+        t, t_prev = float(self._in[0, i]), float(self._state[0, i])
+        msg = f'time went backwards for member {i!r}: t_s={t!r} < previous {t_prev!r}'
+        raise FuzzyError(msg)
+
+    def _step_reference(self, t_s: npt.ArrayLike, r: npt.ArrayLike, y: npt.ArrayLike,
+                        p1: npt.ArrayLike, p2: npt.ArrayLike) -> BatchOutput:
+        """:meth:`step` in numpy operations on (B,) arrays (the reference engine)."""
         b = self.n
         t, r, y, p1, p2 = (np.broadcast_to(np.asarray(v, dtype=float), (b,))
                            for v in (t_s, r, y, p1, p2))
@@ -662,6 +765,8 @@ class BatchController:
             msg = f'time went backwards for member {i!r}: t_s={t[i]!r} < previous {self._t[i]!r}'
             raise FuzzyError(msg)
         hold = (dt == 0.0) & ~first
+        if hold.any():  # held members keep their output: any dt > 0 avoids 0/0 below
+            dt = np.where(hold, 1.0, dt)
         e = r - y
         force = a['area'] * (p1 - p2)
         ds = np.where(a['meas'], self._y - y, e - (self._r - self._y))
