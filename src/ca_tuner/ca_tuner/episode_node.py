@@ -19,7 +19,6 @@ from typing import Any
 
 import rclpy
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
-from rcl_interfaces.msg import ParameterValue
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -30,15 +29,21 @@ from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from .bag import BagWriter
+from .closed_loop import Profile as SetpointProfile
 from .errors import TunerError
 
 #: a setpoint profile: time since the episode's start [s] -> position [m]
 Profile = Callable[[float], float]
 
 
+def profile_function(profile: SetpointProfile, start_m: float = 0.0) -> Profile:
+    """The setpoint function ``t -> start_m + profile.offset(t)`` of a closed-loop profile."""
+    return lambda t: start_m + float(profile.offset(t))
+
+
 def step_profile(start_m: float, size_m: float, step_time_s: float) -> Profile:
     """Hold ``start_m`` until ``step_time_s``, then ``start_m + size_m``."""
-    return lambda t: start_m + (size_m if t >= step_time_s else 0.0)
+    return profile_function(SetpointProfile.step(size_m, step_time_s), start_m)
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,10 @@ class EpisodeResult:
     message: str
     n_states: int
     duration_s: float
+    #: False if the episode says nothing about the gains and should be rerun: the controller
+    #: did not take a setpoint change within ``setpoint_timeout_s`` (a lost DDS sample, or
+    #: the runner fell behind the lockstep sim and published the change late)
+    valid: bool = True
 
 
 def _to_param_msg(name: str, value: Any) -> ParameterMsg:
@@ -95,6 +104,12 @@ class EpisodeRunner(Node):
         self._last_state: ActuatorState | None = None
         self._n_states = 0
         self._last_r: float | None = None
+        self._diag_setpoint: float | None = None
+        self._setpoint_timeout_s: float | None = None
+        self._r_change_t = 0.0
+        self._r_publish_t = 0.0
+        self._invalid: str | None = None
+        self._taken_t: float | None = None
         self._abort: str | None = None
         self._sat_run_ns = 0
         self._limits = SafetyLimits()
@@ -183,6 +198,49 @@ class EpisodeRunner(Node):
             self._record('setpoint', msg)
         self._last_r = float(position)
 
+    def wait_for_rest(self, position_m: float, *, tol_m: float = 1e-3,
+                      tol_m_s: float = 5e-3, timeout_s: float = 2.0) -> bool:
+        """Block until the axis is within ``tol_m`` [m] of ``position_m`` and slower than
+        ``tol_m_s`` [m/s]; False after ``timeout_s`` [s, wall] (not an error)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            s = self._last_state
+            if s is not None and abs(s.position - position_m) <= tol_m \
+                    and abs(s.velocity) <= tol_m_s:
+                return True
+            time.sleep(0.002)
+        return False
+
+    def confirm_setpoint(self, position: float, timeout_s: float = 5.0,
+                         repeat_s: float = 0.2) -> None:
+        """Publish the setpoint ``position`` [m] and block until the controller reports it.
+
+        The controller's ``controller_state.setpoint`` must equal ``position``: this proves
+        the whole loop (setpoint in, diagnostics out) is matched, which
+        :meth:`wait_for_axis` cannot (a publisher may see a subscription before that
+        subscription accepts its samples, so the first setpoints can arrive late). The
+        setpoint is published again every ``repeat_s`` [s, wall] until confirmed.
+
+        Raises
+        ------
+        TunerError
+            Not confirmed within ``timeout_s`` [s, wall].
+        """
+        target = float(position)
+        deadline = time.monotonic() + timeout_s
+        next_publish = 0.0
+        while self._diag_setpoint != target:
+            now = time.monotonic()
+            if now > deadline:
+                msg = (f'{self.ns or "/"}: the controller did not confirm the setpoint '
+                       f'{target!r} m within {timeout_s} s (last seen: {self._diag_setpoint!r})')
+                raise TunerError(msg)
+            if now >= next_publish:
+                last = self._last_state
+                self.publish_setpoint(target, last.header.stamp if last is not None else None)
+                next_publish = now + repeat_s
+            time.sleep(0.002)
+
     # ------------------------------------------------------------------ callbacks
     def _record(self, topic: str, msg: Any) -> None:
         # log time = the message's source stamp: exact in lockstep, where /clock is coarse
@@ -192,6 +250,11 @@ class EpisodeRunner(Node):
                 self._bag.write_cdr(topic, serialize_message(msg), stamp)
 
     def _on_diag(self, msg: ControllerState) -> None:
+        self._diag_setpoint = float(msg.setpoint)
+        if (self._profile is not None and self._taken_t is None and self._t0_ns is not None
+                and self._diag_setpoint == self._last_r):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._taken_t = (stamp - self._t0_ns) * 1e-9
         self._record('controller_state', msg)
         if self._bag is not None and self._profile is not None:
             if msg.saturated:
@@ -216,6 +279,15 @@ class EpisodeRunner(Node):
             r = self._profile(t)
             if r != self._last_r:
                 self.publish_setpoint(r, msg.header.stamp)
+                self._r_change_t = self._r_publish_t = t
+                self._taken_t = None
+            elif self._setpoint_timeout_s is not None and self._diag_setpoint != r:
+                if t - self._r_change_t > self._setpoint_timeout_s:
+                    self._invalid = (f'the controller did not take the setpoint {r!r} m within '
+                                     f'{self._setpoint_timeout_s} s (state time)')
+                elif t - self._r_publish_t >= 0.005:  # again, in case the sample was lost
+                    self.publish_setpoint(r, msg.header.stamp)
+                    self._r_publish_t = t
             lim = self._limits
             if not (math.isfinite(msg.position) and abs(r - msg.position)
                     <= abs(self._step_size) + lim.max_error_m):
@@ -227,9 +299,27 @@ class EpisodeRunner(Node):
     # ------------------------------------------------------------------ episodes
     def run_episode(self, profile: Profile, duration_s: float, bag_path: Path | str | None,
                     *, storage: str = 'mcap', step_size_m: float = 0.0,
-                    limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0
-                    ) -> EpisodeResult:
-        """Drive ``profile`` for ``duration_s`` of state time, recording to ``bag_path``."""
+                    limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0,
+                    setpoint_timeout_s: float | None = None,
+                    after_change_s: float | None = None,
+                    confirm_timeout_s: float | None = 5.0) -> EpisodeResult:
+        """Drive ``profile`` for ``duration_s`` of state time, recording to ``bag_path``.
+
+        With ``setpoint_timeout_s`` [s, state time], every setpoint change must show up in
+        the controller's ``controller_state.setpoint`` within that time (it is republished
+        every 5 ms until it does), else the episode stops with ``valid=False``. With
+        ``after_change_s`` [s, state time] the recording goes on at least that long after
+        the controller took the last setpoint change: the runner sees the states late when
+        it falls behind the lockstep sim, so its setpoints reach the controller late, and
+        this keeps the recorded response after the step as long as asked.
+
+        Before recording, the first setpoint ``profile(0.0)`` is confirmed
+        (:meth:`confirm_setpoint`, ``confirm_timeout_s`` [s, wall]; None skips it): right
+        after start-up the first setpoints can arrive late, and an episode would then record
+        an axis that ignores its setpoint.
+        """
+        if confirm_timeout_s is not None:
+            self.confirm_setpoint(profile(0.0), timeout_s=confirm_timeout_s)
         self._limits = limits or SafetyLimits()
         self._step_size = step_size_m
         self._abort = None
@@ -238,16 +328,35 @@ class EpisodeRunner(Node):
         self._t0_ns = None
         self._t_last = 0.0
         self._last_r = None
+        self._setpoint_timeout_s = setpoint_timeout_s
+        self._r_change_t = self._r_publish_t = 0.0
+        self._invalid = None
+        self._taken_t = None
+
+        def running() -> bool:
+            if self._t_last < duration_s:
+                return True
+            if after_change_s is None:
+                return False
+            return self._taken_t is None or self._t_last < self._taken_t + after_change_s
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns) if bag_path else None
         with self._lock:
             self._bag = bag
             self._profile = profile
-        self.publish_setpoint(profile(0.0))
+            # stamp the first setpoint in the states' time base (the last state's stamp), not
+            # the node's clock: with several axes (each its own sim clock) or wall time in the
+            # runner, the node clock may lie ahead of this axis' stamps and the setpoint would
+            # then be logged after the states it applies to
+            last = self._last_state
+        self.publish_setpoint(profile(0.0), last.header.stamp if last is not None else None)
         deadline = time.monotonic() + wall_timeout_s
         message = 'completed'
-        completed = True
+        completed = valid = True
         try:
-            while self._t_last < duration_s:
+            while running():
+                if self._invalid:
+                    message, completed, valid = f'invalid: {self._invalid}', False, False
+                    break
                 if self._abort:
                     message, completed = f'aborted: {self._abort}', False
                     break
@@ -261,7 +370,7 @@ class EpisodeRunner(Node):
                 self._bag = None
                 path = bag.close() if bag else None
         return EpisodeResult(bag=path, completed=completed, message=message,
-                             n_states=self._n_states, duration_s=self._t_last)
+                             n_states=self._n_states, duration_s=self._t_last, valid=valid)
 
     def close(self) -> None:
         """Stop spinning and destroy the node."""
@@ -271,4 +380,4 @@ class EpisodeRunner(Node):
         self.destroy_node()
 
 
-__all__ = ['EpisodeRunner', 'EpisodeResult', 'SafetyLimits', 'step_profile', 'ParameterValue']
+__all__ = ['EpisodeRunner', 'EpisodeResult', 'SafetyLimits', 'profile_function', 'step_profile']

@@ -1,0 +1,144 @@
+"""System tests of the online ``tuner`` node: CA episodes over ROS against lockstep sim axes.
+
+Each test brings up plant_sim + controller (lockstep) pairs, runs the installed ``tuner`` with a
+small budget (population 4, one generation after the initial population, 0.1 s hold + 0.5 s
+after the step per episode) and checks what the tuner guarantees: it exits 0; the best cost is
+the minimum over the episodes and no worse than the default-gain episode (candidate 0 of
+generation 0) nor than generation 0's best; every episode's bag exists and scores, read back
+with ``read_trace`` and the same cost function, to the cost the tuner used (1e-12); the best
+gains are set on every controller; ``controller.yaml`` loads and names only the controller's
+parameters. A tiny budget guarantees no strict improvement, so none is asserted.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+POPULATION = 4
+ITERATIONS = 1
+N_EPISODES = POPULATION * (ITERATIONS + 1)
+
+
+def _bring_up(spawn: Any, ns: str = '') -> None:
+    """plant_sim + controller in lockstep; a namespaced pair gets its own sim clock."""
+    remap = ['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock'] if ns else []
+    tag = ns.strip('/') or 'root'
+    spawn.start('pneu_plant_sim', 'plant_sim',
+                ['--ros-args', *remap, '-p', 'clock_mode:=lockstep'], label=f'plant_sim_{tag}')
+    spawn.start('it2flc_controller', 'controller',
+                ['--ros-args', *remap, '-p', 'use_sim_time:=true'], label=f'controller_{tag}')
+
+
+def _run_tuner(spawn: Any, out: Path, namespaces: list[str], timeout_s: float = 150.0
+               ) -> dict[str, Any]:
+    ns_list = '[' + ', '.join(f"'{ns}'" for ns in namespaces) + ']'
+    proc = spawn.start('ca_tuner', 'tuner', [
+        '--ros-args', '-p', f'namespaces:={ns_list}', '-p', f'output_dir:={out}',
+        '-p', f'population:={POPULATION}', '-p', f'iterations:={ITERATIONS}', '-p', 'seed:=3',
+        '-p', 'hold_s:=0.1', '-p', 'episode_s:=0.5', '-p', 'axis_timeout_s:=60.0'],
+        label='tuner')
+    try:
+        rc = proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f'tuner still running after {timeout_s} s:\n{spawn.log("tuner")[-4000:]}')
+    assert rc == 0, f'tuner exited {rc}:\n{spawn.log("tuner")[-4000:]}'
+    return json.loads((out / 'summary.json').read_text())
+
+
+def _controller_params(probe: Any, ns: str, names: list[str]) -> dict[str, Any]:
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    client = probe.node.create_client(GetParameters, f'{ns}/controller/get_parameters')
+    res = probe.call(client, GetParameters.Request(names=names))
+    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+
+
+def _controller_names(probe: Any, ns: str) -> set[str]:
+    from rcl_interfaces.srv import ListParameters
+
+    client = probe.node.create_client(ListParameters, f'{ns}/controller/list_parameters')
+    return set(probe.call(client, ListParameters.Request()).result.names)
+
+
+def _check_bags_score_as_logged(summary: dict[str, Any]) -> None:
+    from ca_tuner.bag import read_trace
+    from ca_tuner.cost import CostWeights
+    from ca_tuner.online import cost_weights, trace_cost
+
+    weights = cost_weights(summary['cost'], summary['weights']['failure'])
+    assert weights == CostWeights(**summary['weights'])
+    for ep in summary['episodes']:
+        assert ep['bag'] is not None, f'candidate never ran: {ep}'
+        assert (Path(ep['bag']) / 'metadata.yaml').is_file(), ep['bag']
+        assert 'unscorable' not in ep['message'], ep
+        score = trace_cost(read_trace(ep['bag']), weights, completed=ep['completed'])
+        assert abs(score.cost - ep['cost']) <= 1e-12 * max(1.0, abs(ep['cost'])), ep
+
+
+def _check_result(summary: dict[str, Any], out: Path) -> None:
+    from it2flc_controller.controller import ControllerConfig
+
+    episodes = summary['episodes']
+    assert len(episodes) == N_EPISODES
+    assert sorted((e['generation'], e['candidate']) for e in episodes) == [
+        (g, i) for g in range(ITERATIONS + 1) for i in range(POPULATION)]
+    costs = [e['cost'] for e in episodes]
+    best = min(episodes, key=lambda e: e['cost'])
+    assert summary['best_cost'] == min(costs)
+    assert summary['best_x'] == best['x']
+    history = summary['history']
+    assert len(history) == ITERATIONS + 1
+    assert all(b <= a for a, b in zip(history, history[1:]))
+    assert history[0] == summary['generation_best'][0]
+    assert summary['best_cost'] <= history[0]
+    default = next(e for e in episodes if (e['generation'], e['candidate']) == (0, 0))
+    config = ControllerConfig()
+    assert default['x'] == pytest.approx({'kp': config.kp, 'kd': config.kd, 'ka': config.ka},
+                                         rel=1e-12)
+    assert summary['best_cost'] <= default['cost']
+    lines = (out / 'episodes.jsonl').read_text().splitlines()
+    assert len(lines) >= N_EPISODES
+    assert json.loads((out / 'checkpoint.json').read_text())['ca']['nit'] == ITERATIONS
+
+
+def _check_applied(probe: Any, summary: dict[str, Any], out: Path, namespaces: list[str]
+                   ) -> None:
+    from ca_tuner.tune_offline import load_params_yaml
+
+    best = summary['best_x']
+    for ns in namespaces:
+        assert _controller_params(probe, ns, list(best)) == best, ns
+    params = load_params_yaml(out / 'controller.yaml')
+    assert {k: params[k] for k in best} == best
+    assert set(params) <= _controller_names(probe, namespaces[0])
+
+
+def test_tuner_node_one_axis(spawn: Any, probe: Any, tmp_path: Path) -> None:
+    """Online tuning with one pair: bags score as logged, best applied and saved."""
+    _bring_up(spawn)
+    out = tmp_path / 'run'
+    summary = _run_tuner(spawn, out, [''])
+    _check_result(summary, out)
+    _check_bags_score_as_logged(summary)
+    _check_applied(probe, summary, out, [''])
+    assert {e['namespace'] for e in summary['episodes']} == {''}
+    print(f"one axis: {summary['episodes_per_min']:.1f} episodes/min")
+
+
+def test_tuner_node_two_axes(spawn: Any, probe: Any, tmp_path: Path) -> None:
+    """Two namespaced pairs share a generation's episodes; both get the best gains."""
+    for ns in ('/a', '/b'):
+        _bring_up(spawn, ns)
+    out = tmp_path / 'run'
+    summary = _run_tuner(spawn, out, ['/a', '/b'])
+    _check_result(summary, out)
+    _check_bags_score_as_logged(summary)
+    _check_applied(probe, summary, out, ['/a', '/b'])
+    assert {e['namespace'] for e in summary['episodes']} == {'/a', '/b'}
+    print(f"two axes: {summary['episodes_per_min']:.1f} episodes/min")
