@@ -142,23 +142,26 @@ def test_controller_killed_valve_closes_and_restart_has_no_kick(spawn, probe) ->
     a restarted controller resumes with a zero derivative on its first step."""
     spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'watchdog_s:=0.02'],
                 label='plant')
-    ctrl = spawn.start('it2flc_controller', 'controller', ['--ros-args'], label='controller')
+    # a low output gain makes a slow move (about a second), so that the kill lands mid-move
+    # even when this test's own node lags behind the 1 kHz streams
+    slow = ['--ros-args', '-p', 'ka:=1.5']
+    ctrl = spawn.start('it2flc_controller', 'controller', slow, label='controller')
     node = probe.node
     states: list[ActuatorState] = []
     cmds: list[ValveCommand] = []
     diags: list[ControllerState] = []
-    node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=1000))
+    node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=5000))
     node.create_subscription(ValveCommand, 'valve_command', cmds.append,
-                             qos_profile_sensor_data)
-    node.create_subscription(ControllerState, 'controller_state', diags.append,
-                             QoSProfile(depth=1000))
+                             QoSProfile(depth=5000,
+                                        reliability=qos_profile_sensor_data.reliability))
     pub = node.create_publisher(PositionSetpoint, 'setpoint', 10)
     probe.wait_until(lambda: pub.get_subscription_count() > 0 and cmds, 20.0, 'loop up')
     pub.publish(PositionSetpoint(position=0.15))
     def moving() -> bool:
         pub.publish(PositionSetpoint(position=0.15))
-        return any(abs(s.velocity) > 0.05 for s in states[-300:])
+        return any(abs(s.velocity) > 0.02 for s in states[-300:])
     probe.wait_until(moving, 10.0, 'moving')
+    assert abs(states[-1].position - 0.15) > 0.01, 'the move ended before the kill'
     os.killpg(ctrl.pid, signal.SIGKILL)
     ctrl.wait()
     probe.wait_until(lambda: cmds and stamp_of(cmds[-1]) < stamp_of(states[-1]) - 200_000_000,
@@ -171,8 +174,10 @@ def test_controller_killed_valve_closes_and_restart_has_no_kick(spawn, probe) ->
     # ticks; 5 ms allowed for the timer jitter of a loaded 2-core machine)
     assert stamp_of(closed[0]) - last_cmd <= 20_000_000 + 5_000_000
     assert abs(after[-1].spool_position) < 1e-9  # spool back at centre
-    n_diag = len(diags)
-    spawn.start('it2flc_controller', 'controller', ['--ros-args'], label='controller2')
+    node.create_subscription(ControllerState, 'controller_state', diags.append,
+                             QoSProfile(depth=1000))
+    n_diag = 0
+    spawn.start('it2flc_controller', 'controller', slow, label='controller2')
 
     def controlling() -> bool:
         pub.publish(PositionSetpoint(position=0.15))  # until the new node has discovered us

@@ -32,8 +32,14 @@ def node_commands(namespace: str = '', clock_mode: str = 'realtime',
                   params_file: str | None = None, plant_args: Sequence[str] = (),
                   controller_args: Sequence[str] = (), with_controller: bool = True
                   ) -> list[tuple[str, list[str]]]:
-    """The command lines of the nodes: ``[(label, argv), ...]``."""
+    """The command lines of the nodes: ``[(label, argv), ...]``.
+
+    In lockstep under a namespace, ``/clock`` is remapped to ``<namespace>/clock`` for both
+    nodes, so several simulated axes (each its own clock) can share one ROS graph.
+    """
     ns = ['-r', f'__ns:={namespace}'] if namespace else []
+    if namespace and clock_mode == 'lockstep':
+        ns += ['-r', f"/clock:={namespace.rstrip('/')}/clock"]
     plant = [executable('pneu_plant_sim', 'plant_sim'), '--ros-args', *ns,
              '-p', f'clock_mode:={clock_mode}', *plant_args]
     cmds = [('plant_sim', plant)]

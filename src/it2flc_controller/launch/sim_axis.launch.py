@@ -18,14 +18,16 @@ def _nodes(context, *args, **kwargs):
     mode = LaunchConfiguration('clock_mode').perform(context)
     params_file = LaunchConfiguration('params_file').perform(context)
     lockstep = mode == 'lockstep'
+    # several lockstep axes in one graph: each has its own clock under its namespace
+    remap = [('/clock', f"/{ns.strip('/')}/clock")] if (ns.strip('/') and lockstep) else []
     ctrl_params = [{'use_sim_time': lockstep}]
     if params_file:
         ctrl_params.insert(0, params_file)
     return [
         Node(package='pneu_plant_sim', executable='plant_sim', name='plant_sim', namespace=ns,
-             parameters=[{'clock_mode': mode}], output='screen'),
+             parameters=[{'clock_mode': mode}], remappings=remap, output='screen'),
         Node(package='it2flc_controller', executable='controller', name='controller',
-             namespace=ns, parameters=ctrl_params, output='screen'),
+             namespace=ns, parameters=ctrl_params, remappings=remap, output='screen'),
     ]
 
 
