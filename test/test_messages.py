@@ -24,7 +24,7 @@ VALUES: dict[str, dict[str, Any]] = {
     'ControllerState': dict(setpoint=0.1, position=0.09, error=0.01, error_rate=-0.2,
                             z_lower=-0.3, z_upper=0.4, pressure_feedback=0.1,
                             command_unsaturated=12.0, command=10.0, saturated=True,
-                            safe_reason=2, fault_count=7),
+                            safe_reason=2, fault_count=7, refused_setpoints=3),
 }
 DESIGN_FIELDS = {
     'ActuatorState': ['header', 'position', 'velocity', 'pressure_1', 'pressure_2',
@@ -45,6 +45,39 @@ def generated(name: str) -> Any:
     msg.header.stamp.nanosec = 345_678_901
     msg.header.frame_id = 'axis1'
     return msg
+
+
+SIZES = {'double': 8, 'float': 4, 'int32': 4, 'uint32': 4, 'int8': 1, 'uint8': 1,
+         'boolean': 1, 'octet': 1}
+
+
+def padding_bytes(msg: Any) -> set[int]:
+    """Byte offsets of the alignment padding in the CDR (XCDR1) serialization of ``msg``.
+
+    Offsets count from the start of the buffer (4-byte encapsulation header first);
+    alignment is relative to the end of that header, as CDR specifies.
+    """
+    pads: set[int] = set()
+    pos = 0
+
+    def walk(m: Any) -> None:
+        nonlocal pos
+        for field, kind in m.get_fields_and_field_types().items():
+            value = getattr(m, field)
+            if kind in SIZES:
+                size = SIZES[kind]
+            elif kind == 'string':
+                size = 4
+            else:
+                walk(value)
+                continue
+            while pos % size:
+                pads.add(4 + pos)
+                pos += 1
+            pos += size + (len(value.encode()) + 1 if kind == 'string' else 0)
+
+    walk(msg)
+    return pads
 
 
 @pytest.mark.parametrize('name', sorted(VALUES))
@@ -93,9 +126,8 @@ def test_rosbags_type_gives_same_cdr_bytes(name: str) -> None:
     ours = bytes(store.serialize_cdr(cls(header=header, **VALUES[name]), msgtype))
     theirs = bytes(serialize_message(generated(name)))
     assert len(ours) == len(theirs)
-    differing = [i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b]
-    assert all(ours[i] == 0 for i in differing), differing
-    assert len(differing) <= 7  # at most the padding before one 8-byte field
+    differing = {i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b}
+    assert differing <= padding_bytes(generated(name)), sorted(differing)
     back = store.deserialize_cdr(theirs, msgtype)
     assert bytes(store.serialize_cdr(back, msgtype)) == ours
     for key, value in VALUES[name].items():

@@ -158,7 +158,7 @@ class EpisodeRunner(Node):
                    if not ok]
         raise TunerError(f'axis {self.ns or "/"!r} not ready after {timeout_s} s: missing {missing}')
 
-    def set_gains(self, values: Mapping[str, Any], timeout_s: float = 5.0) -> tuple[bool, str]:
+    def set_gains(self, values: Mapping[str, Any], timeout_s: float = 20.0) -> tuple[bool, str]:
         """Set controller parameters in one ``set_parameters_atomically`` call.
 
         Returns ``(successful, reason)``; a refusal is not an exception.
@@ -168,7 +168,7 @@ class EpisodeRunner(Node):
                             'set_parameters_atomically')
         return bool(result.result.successful), str(result.result.reason)
 
-    def get_params(self, names: list[str], timeout_s: float = 5.0) -> dict[str, Any]:
+    def get_params(self, names: list[str], timeout_s: float = 20.0) -> dict[str, Any]:
         """Read controller parameters."""
         result = self._wait(self._params.get_parameters(names), timeout_s, 'get_parameters')
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
@@ -176,8 +176,8 @@ class EpisodeRunner(Node):
 
     def reset_axis(self, settle_timeout_s: float = 5.0) -> str:
         """Reset the plant through ``plant_sim/reset`` if offered, else wait for rest."""
-        if self._reset.wait_for_service(timeout_sec=0.5):
-            res = self._wait(self._reset.call_async(Trigger.Request()), 5.0, 'plant reset')
+        if self._reset.wait_for_service(timeout_sec=2.0):
+            res = self._wait(self._reset.call_async(Trigger.Request()), 20.0, 'plant reset')
             if not res.success:
                 raise TunerError(f'plant reset refused: {res.message}')
             return res.message
