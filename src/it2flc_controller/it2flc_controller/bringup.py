@@ -1,9 +1,15 @@
-"""``sim_axis``: bring up plant_sim + controller without ``launch`` (supervised processes).
+"""``sim_axis``: bring up plant_sim + controller without ``launch``.
 
-The same two nodes as ``sim_axis.launch.py``, for machines where ``ros2 launch`` is missing:
-the installed executables are found through the ament index (where ``ros2 run`` finds them),
-started in their own process groups, Ctrl-C / SIGTERM is forwarded to them, and if one of them
-dies the others are stopped and ``sim_axis`` exits non-zero saying which one died.
+The same two nodes as ``sim_axis.launch.py``, for machines where ``ros2 launch`` is missing.
+
+* Default: two supervised processes. The installed executables are found through the ament
+  index (where ``ros2 run`` finds them), started in their own process groups, Ctrl-C / SIGTERM
+  is forwarded to them, and if one of them dies the others are stopped and ``sim_axis`` exits
+  non-zero saying which one died.
+* ``--composed``: both nodes in this one process on one executor (manual composition, as ROS 2's
+  ``composition`` demo does). They still talk over their ROS topics, but the middleware delivers
+  within the process, which cuts the per-message cost several times: use it for fast lockstep
+  tuning and for low-latency real time.
 """
 
 from __future__ import annotations
@@ -30,16 +36,24 @@ def executable(package: str, name: str) -> str:
 
 def node_commands(namespace: str = '', clock_mode: str = 'realtime',
                   params_file: str | None = None, plant_args: Sequence[str] = (),
-                  controller_args: Sequence[str] = (), with_controller: bool = True
-                  ) -> list[tuple[str, list[str]]]:
+                  controller_args: Sequence[str] = (), with_controller: bool = True,
+                  composed: bool = False) -> list[tuple[str, list[str]]]:
     """The command lines of the nodes: ``[(label, argv), ...]``.
 
     In lockstep under a namespace, ``/clock`` is remapped to ``<namespace>/clock`` for both
     nodes, so several simulated axes (each its own clock) can share one ROS graph.
     """
-    ns = ['-r', f'__ns:={namespace}'] if namespace else []
-    if namespace and clock_mode == 'lockstep':
-        ns += ['-r', f"/clock:={namespace.rstrip('/')}/clock"]
+    if composed:
+        argv = [executable('it2flc_controller', 'sim_axis'), '--composed',
+                '--clock-mode', clock_mode]
+        if namespace:
+            argv += ['--namespace', namespace]
+        if params_file:
+            argv += ['--params-file', params_file]
+        argv += [f'--plant-arg={a}' for a in plant_args]
+        argv += [f'--controller-arg={a}' for a in controller_args]
+        return [('sim_axis', argv)]
+    ns = _ns_args(namespace, clock_mode)
     plant = [executable('pneu_plant_sim', 'plant_sim'), '--ros-args', *ns,
              '-p', f'clock_mode:={clock_mode}', *plant_args]
     cmds = [('plant_sim', plant)]
@@ -50,6 +64,53 @@ def node_commands(namespace: str = '', clock_mode: str = 'realtime',
             ctrl += ['--params-file', params_file]
         cmds.append(('controller', ctrl + list(controller_args)))
     return cmds
+
+
+def _ns_args(namespace: str, clock_mode: str) -> list[str]:
+    """ROS arguments placing a node in ``namespace`` (with its own /clock in lockstep)."""
+    ns = ['-r', f'__ns:={namespace}'] if namespace else []
+    if namespace and clock_mode == 'lockstep':
+        ns += ['-r', f"/clock:={namespace.rstrip('/')}/clock"]
+    return ns
+
+
+def run_composed(namespace: str, clock_mode: str, params_file: str | None,
+                 plant_args: Sequence[str], controller_args: Sequence[str],
+                 with_controller: bool, duration_s: float) -> int:
+    """Run plant_sim and controller in this process on one EventsExecutor."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    from pneu_plant_sim.node import PlantSimNode
+
+    from .node import ControllerNode
+
+    ns = _ns_args(namespace, clock_mode)
+    rclpy.init()
+    nodes = []
+    try:
+        nodes.append(PlantSimNode(cli_args=['--ros-args', *ns, '-p',
+                                            f'clock_mode:={clock_mode}', *plant_args]))
+        if with_controller:
+            ctrl = ['--ros-args', *ns, '-p',
+                    f"use_sim_time:={'true' if clock_mode == 'lockstep' else 'false'}"]
+            if params_file:
+                ctrl += ['--params-file', params_file]
+            nodes.append(ControllerNode(cli_args=[*ctrl, *controller_args]))
+        executor = EventsExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        start = time.monotonic()
+        while rclpy.ok() and not (duration_s and time.monotonic() - start >= duration_s):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 class Supervisor:
@@ -114,12 +175,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help='extra plant_sim ROS argument, e.g. -p initial_position:=0.05')
     ap.add_argument('--controller-arg', action='append', default=[],
                     help='extra controller ROS argument, e.g. -p kp:=6.0')
+    ap.add_argument('--composed', action='store_true',
+                    help='both nodes in this process on one executor (faster)')
     args = ap.parse_args(argv)
+    plant_args = [a for x in args.plant_arg for a in x.split(maxsplit=1)]
+    controller_args = [a for x in args.controller_arg for a in x.split(maxsplit=1)]
+    if args.composed:
+        try:
+            return run_composed(args.namespace, args.clock_mode, args.params_file, plant_args,
+                                controller_args, not args.no_controller, args.duration)
+        except Exception as err:  # noqa: BLE001 - a clear line instead of a traceback
+            print(f'sim_axis: error: {err}', file=sys.stderr)
+            return 2
     try:
-        cmds = node_commands(args.namespace, args.clock_mode, args.params_file,
-                             [a for x in args.plant_arg for a in x.split(maxsplit=1)],
-                             [a for x in args.controller_arg for a in x.split(maxsplit=1)],
-                             not args.no_controller)
+        cmds = node_commands(args.namespace, args.clock_mode, args.params_file, plant_args,
+                             controller_args, not args.no_controller)
     except Exception as err:  # noqa: BLE001 - a clear line instead of a traceback
         print(f'sim_axis: error: {err}', file=sys.stderr)
         return 2
