@@ -1,6 +1,7 @@
 """Helper process for the fault tests: record one long episode against a live axis.
 
-Usage: python record_episode.py BAG DURATION_S — prints 'recording' once the bag is open.
+Usage: python record_episode.py BAG DURATION_S [--realtime] — prints 'recording' once the bag
+is open (``--realtime``: the axis runs on the wall clock, no /clock).
 """
 
 import sys
@@ -14,7 +15,7 @@ from ca_tuner.episode_node import EpisodeRunner, step_profile
 def main() -> int:
     bag, duration = Path(sys.argv[1]), float(sys.argv[2])
     rclpy.init()
-    runner = EpisodeRunner('', use_sim_time=True)
+    runner = EpisodeRunner('', use_sim_time='--realtime' not in sys.argv)
     runner.wait_for_axis(30.0)
     print('recording', flush=True)
     res = runner.run_episode(step_profile(0.0, 0.05, 0.1), duration, bag, step_size_m=0.05,

@@ -34,7 +34,7 @@ def write_episode(path: Path, storage: str, n: int = 50) -> list[tuple[str, int,
             st = t['pneu_msgs/msg/ActuatorState'](
                 header=header(ns), position=0.1 * (1 - np.exp(-k / 10)), velocity=0.0,
                 pressure_1=3.7e5, pressure_2=3.7e5, spool_position=0.0, supply_pressure=5e5,
-                disturbance_force=0.0, status=0)
+                disturbance_force=0.0, status=0, sequence=k)
             cmd = t['pneu_msgs/msg/ValveCommand'](header=header(ns), voltage=float(k % 7))
             bag.write('state', st, ns)
             bag.write('valve_command', cmd, ns + 1000)

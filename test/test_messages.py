@@ -18,7 +18,7 @@ SHARE = Path(get_package_share_directory('pneu_msgs'))
 VALUES: dict[str, dict[str, Any]] = {
     'ActuatorState': dict(position=0.1234, velocity=-0.5, pressure_1=3.7e5, pressure_2=2.9e5,
                           spool_position=1.25e-4, supply_pressure=5.0e5,
-                          disturbance_force=-12.5, status=5),
+                          disturbance_force=-12.5, status=5, sequence=123456789),
     'ValveCommand': dict(voltage=-3.25),
     'PositionSetpoint': dict(position=0.1, velocity=0.02),
     'ControllerState': dict(setpoint=0.1, position=0.09, error=0.01, error_rate=-0.2,
@@ -47,7 +47,8 @@ def generated(name: str) -> Any:
     return msg
 
 
-SIZES = {'double': 8, 'float': 4, 'int32': 4, 'uint32': 4, 'int8': 1, 'uint8': 1,
+SIZES = {'double': 8, 'float': 4, 'int64': 8, 'uint64': 8, 'int32': 4, 'uint32': 4,
+         'int16': 2, 'uint16': 2, 'int8': 1, 'uint8': 1,
          'boolean': 1, 'octet': 1}
 
 

@@ -47,7 +47,7 @@ def _state(ns: int, position: float) -> Any:
     return STORE.types['pneu_msgs/msg/ActuatorState'](
         header=_header(ns), position=position, velocity=0.0, pressure_1=3.7e5,
         pressure_2=3.7e5, spool_position=0.0, supply_pressure=6e5, disturbance_force=0.0,
-        status=0)
+        status=0, sequence=ns // MS)
 
 
 def write_profile(path: Path, setpoints: list[tuple[int, float]] = SETPOINTS,

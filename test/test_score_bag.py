@@ -72,7 +72,7 @@ def episode_messages(trace: Trace, *, latency_ns: int = 0,
         out.append(('state', ns + latency_ns, t['pneu_msgs/msg/ActuatorState'](
             header=_header(ns), position=float(trace.position_m[k]), velocity=0.0,
             pressure_1=3.7e5, pressure_2=3.7e5, spool_position=0.0, supply_pressure=6e5,
-            disturbance_force=0.0, status=0)))
+            disturbance_force=0.0, status=0, sequence=k)))
         if k not in drop_commands:
             out.append(('valve_command', ns + 2 * latency_ns + 1000, t[
                 'pneu_msgs/msg/ValveCommand'](header=_header(ns),

@@ -62,9 +62,8 @@ def test_issue_executable_names_kept() -> None:
     """The executable names that the issues give are the ones declared."""
     assert set(declared_scripts('pneu_plant_sim')) >= {'plant_sim'}
     assert set(declared_scripts('it2flc_controller')) >= {'controller'}
-    # 'evaluate' joins this set with the evaluation issue (#6)
     assert set(declared_scripts('ca_tuner')) >= {
-        'tuner', 'tune_offline', 'score_bag', 'replay_bag'}
+        'tuner', 'tune_offline', 'score_bag', 'replay_bag', 'evaluate'}
 
 
 @pytest.mark.parametrize('package', PYTHON_PACKAGES)

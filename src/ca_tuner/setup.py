@@ -28,6 +28,7 @@ setup(
             'tune_offline = ca_tuner.tune_offline:main',
             'score_bag = ca_tuner.score_bag:main',
             'replay_bag = ca_tuner.replay_node:main',
+            'evaluate = ca_tuner.evaluate:main',
         ],
     },
 )

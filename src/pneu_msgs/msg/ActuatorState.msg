@@ -10,6 +10,7 @@ float64 spool_position     # valve spool displacement [m] (NaN if the driver can
 float64 supply_pressure    # supply absolute pressure [Pa]
 float64 disturbance_force  # external load force acting against extension [N] (sim only; 0 on hardware if unknown)
 uint8 status               # bit field, see STATUS_* below
+uint64 sequence            # states published by this source since it started (gaps = lost states; 0 if unknown)
 uint8 STATUS_OK = 0
 uint8 STATUS_WATCHDOG = 1        # no valid command within the watchdog time: valve closed (0 V)
 uint8 STATUS_COMMAND_REFUSED = 2 # last command was non-finite or out of range: valve closed (0 V)

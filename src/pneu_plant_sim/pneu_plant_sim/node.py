@@ -54,6 +54,10 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
     'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
     'noise_seed': (0, (0, 2**31 - 1), 'seed of the sensor noise'),
     'frame_id': ('axis', None, 'frame_id of the published states'),
+    'latency_report_period_s': (0.0, (0.0, 3600.0),
+                                'real time: log command latency (arrival - stamp of the state '
+                                'it answers) p50/p99/max and unanswered ticks every this many '
+                                'seconds (0: off) [s]'),
     'clock_period_s': (0.01, (0.0, 1.0),
                        'lockstep: publish /clock at most this often in sim time [s] (0: every '
                        'step); stamps stay exact, only sim-time timers and clocks get coarser'),
@@ -99,6 +103,7 @@ class PlantSimNode(Node):
                                  qos_profile_sensor_data)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._msg = ActuatorState()
+        self._sequence = 0
         self._msg.header.frame_id = str(self._cfg['frame_id'])
         if self._cfg['clock_mode'] == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
@@ -173,6 +178,12 @@ class PlantSimNode(Node):
             self._stepper = PlantStepper(cfg['params'], dt=self._dt)
             self._stepper.reset(state)
         self._noisy = any(getattr(cfg['sensor'], n) > 0 for n in SENSOR_FIELDS)
+        self._report_ns = round(float(cfg['latency_report_period_s']) * 1e9)
+        if reset or not hasattr(self, '_lat_ns'):
+            self._lat_ns: list[int] = []
+            self._ticks = self._answered = 0
+            self._last_stamp_ns = -1
+            self._report_start_ns = self.get_clock().now().nanoseconds
 
     # ------------------------------------------------------------------ commands
     def _on_command(self, msg: ValveCommand) -> None:
@@ -188,10 +199,14 @@ class PlantSimNode(Node):
             self._refused = False
             self._u = u
             self._last_valid_ns = self._clock_ns()
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self._clock_pub is not None:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if stamp == self._t_ns:
                 self._advance()
+        elif self._report_ns:
+            self._lat_ns.append(self.get_clock().now().nanoseconds - stamp)
+            if stamp == self._last_stamp_ns:
+                self._answered += 1
 
     def _clock_ns(self) -> int:
         """The sim's clock: sim time in lockstep, the node's (wall) clock in real time."""
@@ -240,12 +255,36 @@ class PlantSimNode(Node):
         if abs(s[X]) >= self._cfg['params'].x_stop - 1e-12:
             status |= ActuatorState.STATUS_END_STOP
         m.status = status
+        self._sequence += 1
+        m.sequence = self._sequence
         self._state_pub.publish(m)
+        self._last_stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         self._awaiting_ns = self._t_ns
         self._wait_start = time.monotonic()
 
     def _on_realtime_timer(self) -> None:
         self._advance()
+        if self._report_ns:
+            self._ticks += 1
+            now = self.get_clock().now().nanoseconds
+            if now - self._report_start_ns >= self._report_ns:
+                self._report_latency(now)
+
+    def _report_latency(self, now_ns: int) -> None:
+        """Log the latency statistics of the last report period and start a new one."""
+        lat = np.array(self._lat_ns, dtype=float) * 1e-6
+        span = (now_ns - self._report_start_ns) * 1e-9
+        if lat.size:
+            p50, p99, worst = np.percentile(lat, 50), np.percentile(lat, 99), lat.max()
+        else:
+            p50 = p99 = worst = math.nan
+        self.get_logger().info(
+            f'latency over {span:.1f} s: {lat.size} commands, p50 {p50:.3f} ms, p99 {p99:.3f} '
+            f'ms, max {worst:.3f} ms; {self._ticks} ticks, '
+            f'{self._ticks - self._answered} not answered before the next tick')
+        self._lat_ns.clear()
+        self._ticks = self._answered = 0
+        self._report_start_ns = now_ns
 
     def _on_lockstep_timer(self) -> None:
         if time.monotonic() - self._wait_start >= self._cfg['lockstep_timeout_s']:
