@@ -14,6 +14,8 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_prefix
 
+from it2flc_controller.bringup import die_with_parent
+
 
 @contextlib.contextmanager
 def isolated_domain(first: int = 11, last: int = 100) -> Iterator[int]:
@@ -68,7 +70,8 @@ class ProcessGroup:
         log = open(self.log_dir / f'{label}.log', 'wb')  # noqa: SIM115 - closed with process
         proc = subprocess.Popen(
             [str(executable(package, name)), *args], stdout=log, stderr=subprocess.STDOUT,
-            env={**os.environ, **(env or {})}, start_new_session=True)
+            env={**os.environ, **(env or {})}, start_new_session=True,
+            preexec_fn=die_with_parent)
         self.procs.append((label, proc))
         return proc
 

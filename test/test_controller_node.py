@@ -167,3 +167,31 @@ def test_parameters_refused_with_reason_and_applied_atomically(spawn, probe) -> 
         Parameter('ka', value=9.0).to_parameter_msg()])
     assert probe.call(h.atomic_srv, req).result.successful
     assert h.get('kp', 'kd', 'ka') == [8.0, 0.2, 9.0]
+
+
+def test_scheduled_setpoints_and_reset_flag(spawn, probe) -> None:
+    """A setpoint stamped ahead applies from the state with that stamp; a state flagged
+    STATUS_RESET resets the filters (zero error rate on that step)."""
+    h = Harness(probe, spawn, ['-p', 'stale_timeout_s:=10.0'])
+    h.sp_pub.publish(PositionSetpoint(position=0.02))
+    t0 = h.now_ns()
+    probe.wait_until(lambda: h.answer(h.state(0.0, stamp_ns=t0))[1].setpoint == 0.02, 5.0,
+                     'first setpoint')
+    ahead = PositionSetpoint(position=0.08)
+    ahead.header.stamp.sec, ahead.header.stamp.nanosec = divmod(t0 + 5_000_000, 10**9)
+    h.sp_pub.publish(ahead)
+    import time
+    time.sleep(0.3)  # delivered well before the states it is scheduled for
+    seen = []
+    for k in range(1, 11):
+        seen.append(h.answer(h.state(0.001 * k, stamp_ns=t0 + k * 1_000_000))[1].setpoint)
+    assert seen == [0.02] * 4 + [0.08] * 6
+    msg_stamp = t0 + 11_000_000
+    msg = ActuatorState(position=0.05, pressure_1=3.7e5, pressure_2=3.7e5,
+                        status=ActuatorState.STATUS_RESET)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(msg_stamp, 10**9)
+    h.state_pub.publish(msg)
+    h.last_msg = msg
+    cmd, diag = h.answer(msg_stamp)
+    assert diag.safe_reason == S.SAFE_PLANT_RESET and diag.error_rate == 0.0
+    assert cmd.voltage != 0.0

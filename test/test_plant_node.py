@@ -118,8 +118,11 @@ def test_reset_service_and_parameter_refusal(spawn, probe) -> None:
         Parameter('initial_position', value=0.04).to_parameter_msg()])
     assert probe.call(setp, req).results[0].successful
     res = probe.call(node.create_client(Trigger, '/plant_sim/reset'), Trigger.Request())
-    assert res.success and '0.04' in res.message
+    assert res.success and '0.04' in res.message and 't_ns=' in res.message
     last.clear()
     probe.wait_until(lambda: len(last) > 5, 5.0, 'states after reset')
     assert last[-1].position == pytest.approx(0.04)
+    flagged = [m for m in last if m.status & ActuatorState.STATUS_RESET]
+    assert len(flagged) <= 1 and all(not m.status & ActuatorState.STATUS_RESET
+                                     for m in last[1:])
     assert last[-1].pressure_1 == pytest.approx(PlantParams.nominal().P0)

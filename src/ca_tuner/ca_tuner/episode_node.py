@@ -122,17 +122,30 @@ class EpisodeRunner(Node):
                                  lambda m: self._record('valve_command', m), deep)
         self.create_subscription(ControllerState, 'controller_state', self._on_diag,
                                  QoSProfile(depth=1000))
-        self._params = AsyncParameterClient(self, f'{self.ns}/controller')
-        self._reset = self.create_client(Trigger, f'{self.ns}/plant_sim/reset')
+        # service clients live on a node of their own with its own executor thread: this node
+        # is flooded by the 1 kHz streams (and lags behind a lockstep sim), answers must not
+        self._svc = rclpy.create_node(f'{name}_services', namespace=ns or '/',
+                                      parameter_overrides=[
+                                          Parameter('use_sim_time', value=use_sim_time)])
+        self._params = AsyncParameterClient(self._svc, f'{self.ns}/controller')
+        self._reset = self._svc.create_client(Trigger, f'{self.ns}/plant_sim/reset')
+        self._svc_executor = EventsExecutor()
+        self._svc_executor.add_node(self._svc)
         self._executor = EventsExecutor()
         self._executor.add_node(self)
         self._spinning = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+        self._svc_thread = threading.Thread(target=self._spin_services, daemon=True)
+        self._svc_thread.start()
 
     def _spin(self) -> None:
         while self._spinning and rclpy.ok():
             self._executor.spin_once(timeout_sec=0.05)
+
+    def _spin_services(self) -> None:
+        while self._spinning and rclpy.ok():
+            self._svc_executor.spin_once(timeout_sec=0.05)
 
     # ------------------------------------------------------------------ plumbing
     def _wait(self, future: Any, timeout_s: float, what: str) -> Any:
@@ -245,8 +258,8 @@ class EpisodeRunner(Node):
     def _record(self, topic: str, msg: Any) -> None:
         # log time = the message's source stamp: exact in lockstep, where /clock is coarse
         with self._lock:
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if self._bag is not None:
-                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                 self._bag.write_cdr(topic, serialize_message(msg), stamp)
 
     def _on_diag(self, msg: ControllerState) -> None:
@@ -373,10 +386,13 @@ class EpisodeRunner(Node):
                              n_states=self._n_states, duration_s=self._t_last, valid=valid)
 
     def close(self) -> None:
-        """Stop spinning and destroy the node."""
+        """Stop spinning and destroy the nodes."""
         self._spinning = False
         self._thread.join(timeout=2.0)
+        self._svc_thread.join(timeout=2.0)
         self._executor.shutdown(timeout_sec=1.0)
+        self._svc_executor.shutdown(timeout_sec=1.0)
+        self._svc.destroy_node()
         self.destroy_node()
 
 

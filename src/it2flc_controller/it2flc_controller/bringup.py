@@ -113,6 +113,15 @@ def run_composed(namespace: str, clock_mode: str, params_file: str | None,
     return 0
 
 
+def die_with_parent() -> None:
+    """In a child process: get SIGTERM when the parent dies (Linux ``PR_SET_PDEATHSIG``), so
+    that a supervisor that is killed leaves no node running behind it."""
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL('libc.so.6', use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 class Supervisor:
     """Start processes, forward signals, stop all when one dies."""
 
@@ -130,7 +139,7 @@ class Supervisor:
                 out = open(self.log_dir / f'{label}.log', 'wb')  # noqa: SIM115
             self.procs.append((label, subprocess.Popen(
                 argv, stdout=out, stderr=subprocess.STDOUT if out else None,
-                start_new_session=True)))
+                start_new_session=True, preexec_fn=die_with_parent)))
 
     def dead(self) -> list[tuple[str, int]]:
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]

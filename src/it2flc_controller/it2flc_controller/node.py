@@ -15,6 +15,7 @@ commands 0 V every ``stale_timeout_s``. The setpoint's feed-forward velocity is 
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import time
@@ -38,6 +39,9 @@ NODE_PARAMS: dict[str, tuple[float, tuple[float, float], str]] = {
                         'a state older than this (or none for this long) gives 0 V [s]'),
     'max_abs_position_m': (1.0, (1e-3, 100.0), 'states beyond this position are absurd [m]'),
     'max_pressure_pa': (2.0e6, (1e4, 1e8), 'states above this pressure are absurd [Pa abs]'),
+    'max_setpoint_lead_s': (10.0, (0.0, 3600.0),
+                            'a setpoint stamped up to this far ahead of the latest state waits '
+                            'for its time (scheduled); further ahead it applies at once [s]'),
 }
 CHOICES = {'controller_type': ('it2', 't1', 'pid'),
            'derivative_on': ('measurement', 'error'),
@@ -82,6 +86,8 @@ class ControllerNode(Node):
         self.create_subscription(PositionSetpoint, 'setpoint', self._on_setpoint,
                                  QoSProfile(depth=10))
         self._setpoint: float | None = None
+        self._pending: list[tuple[int, int, float]] = []  # scheduled (stamp, order, position)
+        self._n_received = 0
         self._last_stamp_ns: int | None = None
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
@@ -122,6 +128,9 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_setpoint(self, msg: PositionSetpoint) -> None:
+        """Validate a setpoint; it applies from the first state stamped at or after its own
+        stamp (so a profile can be sent ahead of time and still act on exact instants), or at
+        once if its stamp is zero, in the past, or more than ``max_setpoint_lead_s`` ahead."""
         if not math.isfinite(msg.position) or abs(msg.position) > self._node_cfg[
                 'max_abs_position_m']:
             self.refused_setpoints += 1
@@ -131,7 +140,18 @@ class ControllerNode(Node):
                                    f'({self.refused_setpoints} refused so far)',
                                    throttle_duration_sec=1.0)
             return
-        self._setpoint = float(msg.position)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        last = self._last_stamp_ns
+        lead = round(self._node_cfg['max_setpoint_lead_s'] * 1e9)
+        self._n_received += 1
+        if last is None or stamp <= last or stamp - last > lead:
+            self._setpoint = float(msg.position)  # scheduled later ones still follow
+            return
+        bisect.insort(self._pending, (stamp, self._n_received, float(msg.position)))
+
+    def _apply_due_setpoints(self, stamp_ns: int) -> None:
+        while self._pending and self._pending[0][0] <= stamp_ns:
+            self._setpoint = self._pending.pop(0)[2]
 
     def _state_problem(self, msg: ActuatorState, stamp_ns: int) -> int:
         values = (msg.position, msg.velocity, msg.pressure_1, msg.pressure_2)
@@ -152,9 +172,14 @@ class ControllerNode(Node):
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
+        self._apply_due_setpoints(stamp_ns)
         reason = self._state_problem(msg, stamp_ns)
         note = S.SAFE_NONE
-        if reason == S.SAFE_NONE and self._last_stamp_ns is not None \
+        if msg.status & ActuatorState.STATUS_RESET:
+            self._core.reset()
+            note = S.SAFE_PLANT_RESET
+            self.get_logger().info('state flagged STATUS_RESET (plant reset): filters reset')
+        elif reason == S.SAFE_NONE and self._last_stamp_ns is not None \
                 and stamp_ns < self._last_stamp_ns:
             self._core.reset()
             note = S.SAFE_CLOCK_JUMP

@@ -15,3 +15,4 @@ uint8 STATUS_OK = 0
 uint8 STATUS_WATCHDOG = 1        # no valid command within the watchdog time: valve closed (0 V)
 uint8 STATUS_COMMAND_REFUSED = 2 # last command was non-finite or out of range: valve closed (0 V)
 uint8 STATUS_END_STOP = 4        # piston at an end stop
+uint8 STATUS_RESET = 8           # first state after a reset (sim ~/reset, or a driver re-homing): consumers reset their filters

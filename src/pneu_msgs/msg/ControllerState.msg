@@ -21,3 +21,4 @@ uint8 SAFE_NONFINITE_STATE = 3   # state had NaN/inf or out-of-range values
 uint8 SAFE_NONFINITE_SETPOINT = 4 # only refused (NaN/inf/absurd) setpoints received so far
 uint8 SAFE_NONFINITE_OUTPUT = 5  # controller computed a non-finite command
 uint8 SAFE_CLOCK_JUMP = 6        # note, not 0 V: state stamp went backwards, filters reset, command computed from the reset state
+uint8 SAFE_PLANT_RESET = 7       # note, not 0 V: the state carried STATUS_RESET, filters reset, command computed from the reset state

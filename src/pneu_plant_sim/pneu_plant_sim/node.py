@@ -104,6 +104,7 @@ class PlantSimNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._msg = ActuatorState()
         self._sequence = 0
+        self._reset_pending = False
         self._msg.header.frame_id = str(self._cfg['frame_id'])
         if self._cfg['clock_mode'] == 'lockstep':
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
@@ -254,6 +255,9 @@ class PlantSimNode(Node):
         status |= ActuatorState.STATUS_COMMAND_REFUSED if self._refused else 0
         if abs(s[X]) >= self._cfg['params'].x_stop - 1e-12:
             status |= ActuatorState.STATUS_END_STOP
+        if self._reset_pending:
+            status |= ActuatorState.STATUS_RESET
+            self._reset_pending = False
         m.status = status
         self._sequence += 1
         m.sequence = self._sequence
@@ -296,12 +300,23 @@ class PlantSimNode(Node):
         x0 = initial_state(self._cfg['params'], float(self._cfg['initial_position']))
         self._stepper.reset(x0)
         self._u = 0.0
-        self._last_valid_ns = self._clock_ns()
         self._refused = False
         self._watchdog = False
+        self._reset_pending = True
+        if self._clock_pub is not None:
+            # lockstep: the reset state is the state of the next period, published now; a
+            # command still in flight for the old state carries an old stamp and is ignored
+            self._t_ns += self._dt_ns
+            self._last_valid_ns = self._clock_ns()
+            first_ns = self._t_ns
+            self._publish()
+        else:
+            self._last_valid_ns = self._clock_ns()
+            first_ns = self._clock_ns() + self._dt_ns
         response.success = True
         response.message = (f"reset to x = {self._cfg['initial_position']} m at rest, "
-                            f'P1 = P2 = {self._cfg["params"].P0:.0f} Pa, valve closed')
+                            f'P1 = P2 = {self._cfg["params"].P0:.0f} Pa, valve closed; '
+                            f'first state t_ns={first_ns}')
         self.get_logger().info(response.message)
         return response
 
