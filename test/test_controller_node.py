@@ -124,22 +124,17 @@ def test_commands_equal_core_controller_and_carry_state_stamp(spawn, probe) -> N
     h.sp_pub.publish(PositionSetpoint(position=0.1))
     probe.wait_until(lambda: h.answer(h.state(0.0))[1].safe_reason == S.SAFE_NONE, 5.0, 'go')
     core = Controller(ControllerConfig(kp=7.0, k_pf=0.001))
-    t0 = h.now_ns()
+    t0 = h.now_ns() - 10**9  # a clock jump backwards, as after a plant restart: filters reset
     for k in range(60):
         stamp = t0 + k * 1_000_000
         y, p1, p2 = 0.001 * k, 3.7e5 + 500.0 * k, 3.7e5 - 300.0 * k
-        if k == 0:
-            # restart the node's filters by a clock jump backwards, as after a plant restart
-            stamp = t0 - 10**9
-        expected = core.step(stamp * 1e-9, 0.1, y, p1, p2)
+        # the node counts time from its last filter reset (here the jump, at t0)
+        expected = core.step((stamp - t0) * 1e-9, 0.1, y, p1, p2)
         cmd, diag = h.answer(h.state(y, p1, p2, stamp_ns=stamp))
         if k == 0:
             assert diag.safe_reason == S.SAFE_CLOCK_JUMP
-            core.reset()
-            expected = core.step(stamp * 1e-9, 0.1, y, p1, p2)
-            t0 = stamp
-        assert cmd.voltage == pytest.approx(expected.command, abs=1e-12)
-        assert diag.z_lower == pytest.approx(expected.z_lower, abs=1e-12)
+        assert cmd.voltage == expected.command  # bit for bit
+        assert diag.z_lower == expected.z_lower
         assert diag.error == pytest.approx(0.1 - y)
 
 

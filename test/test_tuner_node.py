@@ -29,7 +29,8 @@ def _bring_up(spawn: Any, ns: str = '') -> None:
     remap = ['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock'] if ns else []
     tag = ns.strip('/') or 'root'
     spawn.start('pneu_plant_sim', 'plant_sim',
-                ['--ros-args', *remap, '-p', 'clock_mode:=lockstep'], label=f'plant_sim_{tag}')
+                ['--ros-args', *remap, '-p', 'clock_mode:=lockstep',
+                 '-p', 'lockstep_max_rtf:=1.0'], label=f'plant_sim_{tag}')
     spawn.start('it2flc_controller', 'controller',
                 ['--ros-args', *remap, '-p', 'use_sim_time:=true'], label=f'controller_{tag}')
 

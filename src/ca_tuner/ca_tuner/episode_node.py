@@ -10,6 +10,7 @@ come to rest. The time base of an episode is the state stamps (sim time in locks
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -131,6 +132,17 @@ class EpisodeRunner(Node):
         self._reset = self._svc.create_client(Trigger, f'{self.ns}/plant_sim/reset')
         self._svc_executor = EventsExecutor()
         self._svc_executor.add_node(self._svc)
+        # deterministic step episodes (run_reset_step): a window of stamps to keep
+        self._wbag: BagWriter | None = None
+        self._window: tuple[int, int] | None = None
+        self._prebuf: list[tuple[str, int, bytes]] = []
+        self._seen_end = False
+        self._taken_ns: int | None = None
+        self._target: float | None = None
+        self._step_ns = 0
+        self._start_m = 0.0
+        self._last_seq: int | None = None
+        self._lost = 0
         self._executor = EventsExecutor()
         self._executor.add_node(self)
         self._spinning = True
@@ -186,6 +198,10 @@ class EpisodeRunner(Node):
         result = self._wait(self._params.get_parameters(names), timeout_s, 'get_parameters')
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
                 for n, v in zip(names, result.values)}
+
+    def has_reset(self) -> bool:
+        """Whether the axis offers the sim's ``plant_sim/reset`` service."""
+        return self._reset.wait_for_service(timeout_sec=2.0)
 
     def reset_axis(self, settle_timeout_s: float = 5.0) -> str:
         """Reset the plant through ``plant_sim/reset`` if offered, else wait for rest."""
@@ -261,6 +277,8 @@ class EpisodeRunner(Node):
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if self._bag is not None:
                 self._bag.write_cdr(topic, serialize_message(msg), stamp)
+            if self._wbag is not None:
+                self._record_window(topic, msg, stamp)
 
     def _on_diag(self, msg: ControllerState) -> None:
         self._diag_setpoint = float(msg.setpoint)
@@ -279,6 +297,8 @@ class EpisodeRunner(Node):
 
     def _on_state(self, msg: ActuatorState) -> None:
         self._last_state = msg
+        if self._wbag is not None:
+            self._record('state', msg)
         if self._bag is None or self._profile is None:
             return
         with self._lock:
@@ -384,6 +404,104 @@ class EpisodeRunner(Node):
                 path = bag.close() if bag else None
         return EpisodeResult(bag=path, completed=completed, message=message,
                              n_states=self._n_states, duration_s=self._t_last, valid=valid)
+
+    def _record_window(self, topic: str, msg: Any, stamp: int) -> None:
+        """Keep a message of a :meth:`run_reset_step` episode if stamped inside its window."""
+        if self._window is None:  # reset not answered yet: keep until the window is known
+            self._prebuf.append((topic, stamp, serialize_message(msg)))
+            return
+        lo, hi = self._window
+        if lo <= stamp <= hi:
+            self._wbag.write_cdr(topic, serialize_message(msg), stamp)  # type: ignore[union-attr]
+            if topic == 'state':
+                if self._last_seq is not None and msg.sequence != self._last_seq + 1:
+                    self._lost += 1
+                self._last_seq = msg.sequence
+                lim = self._limits
+                r = self._target if stamp >= self._step_ns else self._start_m
+                if not (math.isfinite(msg.position)
+                        and abs(r - msg.position) <= abs(self._step_size) + lim.max_error_m):
+                    self._abort = f'position {msg.position!r} m left the band around {r} m'
+                for p in (msg.pressure_1, msg.pressure_2):
+                    if not (lim.min_pressure_pa <= p <= lim.max_pressure_pa):
+                        self._abort = f'pressure {p!r} Pa outside the safety band'
+            elif (topic == 'controller_state' and self._taken_ns is None
+                  and msg.setpoint == self._target):
+                self._taken_ns = stamp
+        if topic == 'state' and stamp >= hi:
+            self._seen_end = True
+
+    def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
+                       bag_path: Path | str, *, storage: str = 'mcap',
+                       limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0
+                       ) -> EpisodeResult:
+        """A deterministic step episode on a sim that offers ``plant_sim/reset``.
+
+        The plant is reset; its first state after the reset (stamp ``t_r``, named in the
+        service's answer) carries ``STATUS_RESET``, so the controller starts from clean
+        filters. The setpoints go out at once, stamped ``t_r`` (``start_m``) and
+        ``t_r + hold_s`` (``start_m + step_m``); the controller applies each from the state with
+        that stamp. The bag keeps exactly the messages stamped in
+        ``[t_r, t_r + hold_s + episode_s]``. The episode then does not depend on how far this
+        node lags behind a lockstep sim, as long as no message is lost (pace the sim with
+        ``lockstep_max_rtf`` if this node cannot keep up). ``valid`` is False if the
+        controller took the step at another instant (the setpoint came too late).
+        """
+        self._limits = limits or SafetyLimits()
+        self._step_size, self._start_m = step_m, start_m
+        self._abort, self._seen_end, self._taken_ns = None, False, None
+        self._last_seq, self._lost = None, 0
+        self._target = float(start_m + step_m)
+        bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
+        with self._lock:
+            self._window, self._prebuf, self._wbag = None, [], bag
+        message, completed, valid = 'completed', True, True
+        try:
+            if not self._reset.wait_for_service(timeout_sec=2.0):
+                raise TunerError(f'{self.ns or "/"}: no plant_sim/reset service')
+            res = self._wait(self._reset.call_async(Trigger.Request()), 20.0, 'plant reset')
+            found = re.search(r't_ns=(\d+)', res.message)
+            if not res.success or not found:
+                raise TunerError(f'plant reset refused or without t_ns: {res.message!r}')
+            t_r = int(found.group(1))
+            self._step_ns = t_r + round(hold_s * 1e9)
+            t_end = self._step_ns + round(episode_s * 1e9)
+            for position, t in ((start_m, t_r), (self._target, self._step_ns)):
+                msg = PositionSetpoint(position=float(position))
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+                self._sp_pub.publish(msg)
+                with self._lock:
+                    bag.write_cdr('setpoint', serialize_message(msg), t)
+            with self._lock:
+                early = sorted(self._prebuf, key=lambda item: item[1])
+                self._window, self._prebuf = (t_r, t_end), []
+                for topic, t, data in early:
+                    if t_r <= t <= t_end:
+                        bag.write_cdr(topic, data, t)
+            deadline = time.monotonic() + wall_timeout_s
+            while not self._seen_end:
+                if self._abort:
+                    message, completed = f'aborted: {self._abort}', False
+                    break
+                if time.monotonic() > deadline:
+                    message, completed = f'wall timeout after {wall_timeout_s} s', False
+                    break
+                time.sleep(0.002)
+            time.sleep(0.05)  # the command and diagnostics of the last state
+            if completed and self._taken_ns != self._step_ns:
+                valid = False
+                message = (f'invalid: the controller took the step at t_ns={self._taken_ns}, '
+                           f'not at the scheduled {self._step_ns}')
+            elif completed and self._lost:
+                valid = False
+                message = (f'invalid: {self._lost} gap(s) in the state sequence (this node lost '
+                           'states: pace the sim with lockstep_max_rtf)')
+        finally:
+            with self._lock:
+                self._wbag, self._window, self._prebuf = None, None, []
+                path = bag.close()
+        return EpisodeResult(bag=path, completed=completed, message=message,
+                             n_states=0, duration_s=hold_s + episode_s, valid=valid)
 
     def close(self) -> None:
         """Stop spinning and destroy the nodes."""

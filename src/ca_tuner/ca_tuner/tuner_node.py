@@ -136,6 +136,7 @@ class TunerNode(Node):
                         for ns in s['namespaces']]
         for runner in self.runners:
             runner.wait_for_axis(s['axis_timeout_s'])
+        self._has_reset = [runner.has_reset() for runner in self.runners]
         names = list(ControllerConfig().to_params())
         self._base = _plain(self.runners[0].get_params(names))
         space = s['space']
@@ -207,13 +208,21 @@ class TunerNode(Node):
             # back to the start with the candidate's own gains, so that the reset below is a
             # small jump and the controller's filters start nearly at rest
             runner.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
-            runner.reset_axis()
-            res = runner.run_episode(
-                step_profile(s['start_m'], s['step_m'], s['hold_s']),
-                s['hold_s'] + s['episode_s'], bag, storage=s['storage'],
-                step_size_m=s['step_m'], limits=self._limits,
-                wall_timeout_s=s['episode_timeout_s'],
-                setpoint_timeout_s=s['setpoint_timeout_s'], after_change_s=s['episode_s'])
+            if self._has_reset[worker]:
+                # deterministic: a reset-flagged start, setpoints scheduled on the state stamps,
+                # the bag cut to the episode's stamps (the same gains give the same bag)
+                res = runner.run_reset_step(
+                    s['start_m'], s['step_m'], s['hold_s'], s['episode_s'], bag,
+                    storage=s['storage'], limits=self._limits,
+                    wall_timeout_s=s['episode_timeout_s'])
+            else:
+                runner.reset_axis()
+                res = runner.run_episode(
+                    step_profile(s['start_m'], s['step_m'], s['hold_s']),
+                    s['hold_s'] + s['episode_s'], bag, storage=s['storage'],
+                    step_size_m=s['step_m'], limits=self._limits,
+                    wall_timeout_s=s['episode_timeout_s'],
+                    setpoint_timeout_s=s['setpoint_timeout_s'], after_change_s=s['episode_s'])
             if not res.valid:
                 why = res.message
                 continue

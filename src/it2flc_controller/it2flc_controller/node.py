@@ -89,6 +89,7 @@ class ControllerNode(Node):
         self._pending: list[tuple[int, int, float]] = []  # scheduled (stamp, order, position)
         self._n_received = 0
         self._last_stamp_ns: int | None = None
+        self._t_ref_ns: int | None = None
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
         self.fault_count = 0
@@ -125,6 +126,11 @@ class ControllerNode(Node):
             self._config = config
         self._node_cfg.update({k: float(v) for k, v in node_changes.items()})
         return SetParametersResult(successful=True)
+
+    def _reset_core(self) -> None:
+        """Forget the controller's filter and integrator states (and its time origin)."""
+        self._core.reset()
+        self._t_ref_ns = None
 
     # ------------------------------------------------------------------ inputs
     def _on_setpoint(self, msg: PositionSetpoint) -> None:
@@ -176,12 +182,12 @@ class ControllerNode(Node):
         reason = self._state_problem(msg, stamp_ns)
         note = S.SAFE_NONE
         if msg.status & ActuatorState.STATUS_RESET:
-            self._core.reset()
+            self._reset_core()
             note = S.SAFE_PLANT_RESET
             self.get_logger().info('state flagged STATUS_RESET (plant reset): filters reset')
         elif reason == S.SAFE_NONE and self._last_stamp_ns is not None \
                 and stamp_ns < self._last_stamp_ns:
-            self._core.reset()
+            self._reset_core()
             note = S.SAFE_CLOCK_JUMP
             self.get_logger().warn(
                 f'state stamp went backwards ({self._last_stamp_ns * 1e-9:.6f} s -> '
@@ -192,10 +198,14 @@ class ControllerNode(Node):
             return
         self._last_stamp_ns = stamp_ns
         assert self._setpoint is not None
-        out = self._core.step(stamp_ns * 1e-9, self._setpoint, msg.position,
+        if self._t_ref_ns is None:
+            self._t_ref_ns = stamp_ns
+        # time since the last reset: the same sequence of stamps gives bit-identical steps,
+        # whatever the absolute time (seconds since 1970 would round each dt differently)
+        out = self._core.step((stamp_ns - self._t_ref_ns) * 1e-9, self._setpoint, msg.position,
                               msg.pressure_1, msg.pressure_2)
         if not math.isfinite(out.command):
-            self._core.reset()
+            self._reset_core()
             self._publish_safe(msg.header, S.SAFE_NONFINITE_OUTPUT, msg.position)
             return
         self._cmd.header = msg.header
@@ -245,7 +255,7 @@ class ControllerNode(Node):
         now = self.get_clock().now()
         if (now.nanoseconds - self._last_state_ns) * 1e-9 > self._node_cfg['stale_timeout_s']:
             if not self._stalled:
-                self._core.reset()
+                self._reset_core()
                 self._stalled = True
             self._publish_safe(type(self._cmd.header)(stamp=now.to_msg()),
                                S.SAFE_STALE_STATE)

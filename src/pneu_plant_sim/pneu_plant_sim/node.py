@@ -58,6 +58,10 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
                                 'real time: log command latency (arrival - stamp of the state '
                                 'it answers) p50/p99/max and unanswered ticks every this many '
                                 'seconds (0: off) [s]'),
+    'lockstep_max_rtf': (0.0, (0.0, 1000.0),
+                         'lockstep: run at most this many times faster than real time, so '
+                         'that slower subscribers (a recorder) keep up (0: as fast as the '
+                         'controller answers) [-]'),
     'clock_period_s': (0.01, (0.0, 1.0),
                        'lockstep: publish /clock at most this often in sim time [s] (0: every '
                        'step); stamps stay exact, only sim-time timers and clocks get coarser'),
@@ -165,6 +169,7 @@ class PlantSimNode(Node):
             self._stepper.reset(initial_state(cfg['params'], float(cfg['initial_position'])))
             self._t_ns = 0
             self._next_clock_ns = 0
+            self._pace_wall, self._pace_sim_ns = time.monotonic(), 0
             self._u = 0.0
             self._last_valid_ns = 0
             self._refused = False
@@ -226,6 +231,16 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------------------ stepping
     def _advance(self) -> None:
+        rtf = self._cfg['lockstep_max_rtf']
+        if self._clock_pub is not None and rtf > 0.0:
+            # pace: sim time may lead wall time by the factor rtf (measured from the last
+            # re-anchoring, so that a pause does not make the sim race afterwards)
+            now = time.monotonic()
+            due = self._pace_wall + (self._t_ns - self._pace_sim_ns) * 1e-9 / rtf
+            if due > now:
+                time.sleep(due - now)
+            elif now - due > 0.1:
+                self._pace_wall, self._pace_sim_ns = now, self._t_ns
         u = self._command_in_force()
         fd = float(self._cfg['disturbance'].force_at(self._t_ns * 1e-9))
         self._stepper.step(u, fd)
