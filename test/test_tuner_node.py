@@ -143,3 +143,52 @@ def test_tuner_node_two_axes(spawn: Any, probe: Any, tmp_path: Path) -> None:
     _check_applied(probe, summary, out, ['/a', '/b'])
     assert {e['namespace'] for e in summary['episodes']} == {'/a', '/b'}
     print(f"two axes: {summary['episodes_per_min']:.1f} episodes/min")
+
+
+def test_tuner_killed_resumes_to_the_uninterrupted_result(spawn, tmp_path) -> None:
+    """Kill -9 the tuner mid-run; restarted on the same output folder it re-runs at most the
+    interrupted episode and ends with the best gains of an uninterrupted run (same seed); every
+    completed episode's bag reads back (issue 7, item 7). Needs deterministic episodes: the
+    sim's reset and scheduled setpoints make the same gains give the same bag."""
+    import os
+    import signal
+    import time
+
+    from ca_tuner.bag import read_trace
+
+    _bring_up(spawn)
+    args = ['-p', 'namespaces:=[\'\']', '-p', f'population:={POPULATION}',
+            '-p', f'iterations:={ITERATIONS}', '-p', 'seed:=5', '-p', 'hold_s:=0.1',
+            '-p', 'episode_s:=0.3', '-p', 'axis_timeout_s:=60.0',
+            '-p', 'include_current:=false']
+    whole = tmp_path / 'whole'
+    proc = spawn.start('ca_tuner', 'tuner', ['--ros-args', *args, '-p', f'output_dir:={whole}'],
+                       label='tuner-whole')
+    assert proc.wait(200) == 0, spawn.log('tuner-whole')[-3000:]
+    reference = json.loads((whole / 'summary.json').read_text())
+
+    cut = tmp_path / 'cut'
+    cut_args = ['--ros-args', *args, '-p', f'output_dir:={cut}']
+    proc = spawn.start('ca_tuner', 'tuner', cut_args, label='tuner-cut')
+    log = cut / 'episodes.jsonl'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and len(log.read_text().splitlines()) >= POPULATION + 1:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, 'the tuner finished before it could be killed'
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = len(log.read_text().splitlines())
+    proc = spawn.start('ca_tuner', 'tuner', cut_args, label='tuner-resumed')
+    assert proc.wait(200) == 0, spawn.log('tuner-resumed')[-3000:]
+    resumed = json.loads((cut / 'summary.json').read_text())
+    assert resumed['best_x'] == reference['best_x']
+    assert resumed['best_cost'] == reference['best_cost']
+    episodes = resumed['episodes']
+    assert len(episodes) == len(reference['episodes'])
+    reruns = len(log.read_text().splitlines()) - len(episodes)
+    assert reruns <= 1, f'{reruns} episodes run twice'
+    assert done_before >= POPULATION + 1
+    for ep in episodes:
+        assert read_trace(ep['bag']) is not None  # every completed episode's bag is intact
