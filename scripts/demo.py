@@ -9,6 +9,9 @@
    with the core loop's prediction for the same gains.
 4. Prints rise time, settling time, overshoot, steady-state error and ISE, and writes a short
    report (``report.md`` + PNG) into the output folder it prints (default ``out/demo``).
+5. Runs the evaluation (``evaluate``: the paper's experiments, baselines, corners, the plant's
+   physical limit; about 5 minutes here) into ``out/demo/evaluation``; ``--no-evaluate`` skips
+   it, ``--quick-evaluate`` runs its small-budget version.
 """
 
 from __future__ import annotations
@@ -61,6 +64,9 @@ def main() -> int:
     ap.add_argument('--step', type=float, default=0.1, help='step size [m]')
     ap.add_argument('--duration', type=float, default=1.5, help='episode length [s, sim]')
     ap.add_argument('--iterations', type=int, default=50, help='CA generations (Table 3: 50)')
+    ap.add_argument('--no-evaluate', action='store_true', help='skip the evaluation report')
+    ap.add_argument('--quick-evaluate', action='store_true',
+                    help='small-budget evaluation (about a minute)')
     args = ap.parse_args()
     os.environ.setdefault('ROS_DOMAIN_ID', '42')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -81,7 +87,7 @@ def main() -> int:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
-    print('[demo] 1/3 offline tuning (CA, population 20, '
+    print('[demo] 1/4 offline tuning (CA, population 20, '
           f'{args.iterations} iterations, 3 s step, nominal plant) ...', flush=True)
     wall = time.monotonic()
     code = tune_offline.main(['--out', str(out / 'tune'), '--vars', 'Kp,Kd,Ka,k_pf',
@@ -99,7 +105,7 @@ def main() -> int:
     rows = {}
     for n, (label, cfg, pfile) in enumerate((('default', ControllerConfig(), None),
                                              ('tuned', tuned, tuned_yaml)), start=2):
-        print(f'[demo] {n}/3 {args.step} m step over ROS with the {label} gains '
+        print(f'[demo] {n}/4 {args.step} m step over ROS with the {label} gains '
               '(plant_sim + controller, lockstep) ...', flush=True)
         trace, sim_s, wall_s = run_step_over_ros(out, label, pfile, args.step, args.duration)
         ros = step_metrics(trace.t_s, trace.setpoint_m, trace.position_m, trace.command_v,
@@ -161,7 +167,19 @@ def main() -> int:
     (out / 'step_metrics.json').write_text(json.dumps(
         {lab: {'ros': rows[lab][0].to_dict(), 'core': rows[lab][1].to_dict(),
                'lockstep_speedup': rows[lab][4]} for lab in rows}, indent=2))
-    print(f'[demo] report: {out / "report.md"}\n[demo] output folder: {out}')
+    print(f'[demo] report: {out / "report.md"}')
+    if not args.no_evaluate:
+        from ca_tuner import evaluate
+
+        print('[demo] 4/4 evaluation report (evaluate'
+              f"{' --quick' if args.quick_evaluate else ''}) ...", flush=True)
+        code = evaluate.main(['--out', str(out / 'evaluation'), '--no-progress']
+                             + (['--quick'] if args.quick_evaluate else []))
+        if code != 0:
+            print(f'[demo] error: evaluate exited {code}')
+            return 1
+        print(f'[demo] evaluation: {out / "evaluation" / "report.md"}')
+    print(f'[demo] output folder: {out}')
     return 0
 
 

@@ -99,10 +99,12 @@ def test_safe_zero_volt_cases(spawn, probe) -> None:
         assert cmd.voltage == 0.0 and diag.safe_reason == S.SAFE_NONFINITE_STATE, bad
     cmd, diag = h.answer(h.state(0.0, stamp_ns=h.now_ns() - 2_000_000_000))
     assert cmd.voltage == 0.0 and diag.safe_reason == S.SAFE_STALE_STATE
+    cmd, diag = h.answer(h.state(0.0, stamp_ns=h.now_ns() + 3600 * 10**9))  # absurd stamp
+    assert cmd.voltage == 0.0 and diag.safe_reason == S.SAFE_STALE_STATE
     assert all(math.isfinite(c.voltage) for c in h.cmds)
-    assert diag.fault_count >= 7
+    assert diag.fault_count >= 8
     log = spawn.log('controller')
-    assert 'no setpoint received yet' in log and 'state older than' in log
+    assert 'no setpoint received yet' in log and 'state older' in log
 
 
 def test_stalled_state_stream_gives_zero_volt_then_recovers(spawn, probe) -> None:
@@ -169,9 +171,9 @@ def test_scheduled_setpoints_and_reset_flag(spawn, probe) -> None:
     STATUS_RESET resets the filters (zero error rate on that step)."""
     h = Harness(probe, spawn, ['-p', 'stale_timeout_s:=10.0'])
     h.sp_pub.publish(PositionSetpoint(position=0.02))
+    probe.wait_until(lambda: h.answer(h.state(0.0))[1].setpoint == 0.02, 5.0, 'first setpoint')
     t0 = h.now_ns()
-    probe.wait_until(lambda: h.answer(h.state(0.0, stamp_ns=t0))[1].setpoint == 0.02, 5.0,
-                     'first setpoint')
+    h.answer(h.state(0.0, stamp_ns=t0))
     ahead = PositionSetpoint(position=0.08)
     ahead.header.stamp.sec, ahead.header.stamp.nanosec = divmod(t0 + 5_000_000, 10**9)
     h.sp_pub.publish(ahead)

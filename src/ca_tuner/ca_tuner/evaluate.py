@@ -47,6 +47,7 @@ from ca_tuner.ca import CulturalAlgorithm
 from ca_tuner.closed_loop import ClosedLoopResult, Profile, simulate_closed_loop
 from ca_tuner.cost import CostWeights, make_cost, trajectory_cost
 from ca_tuner.errors import TunerError
+from ca_tuner.jsonio import json_safe
 from ca_tuner.metrics import StepMetrics, step_metrics, tracking_metrics
 from ca_tuner.tune_offline import offline_space, write_params_yaml
 from it2flc_controller.controller import ControllerConfig
@@ -160,24 +161,7 @@ def cost_weights() -> CostWeights:
 # ------------------------------------------------------------------------------- helpers
 def _clean(obj: Any) -> Any:
     """JSON-safe copy: NaN -> None, +-inf -> 'inf' / '-inf', numpy -> plain."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return 'inf' if v > 0 else '-inf'
-        return v
-    return obj
+    return json_safe(obj)
 
 
 def _num(v: Any) -> float:

@@ -36,7 +36,6 @@ import math
 import os
 import queue
 import shutil
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -51,6 +50,7 @@ from .bag import INCOMPLETE_SUFFIX, read_trace
 from .ca import TuneResult, optimize
 from .cost import CostWeights, resolve_variable, trajectory_cost
 from .errors import TunerError
+from .jsonio import write_json_atomic
 from .metrics import StepMetrics
 from .score_bag import score_trace
 from .space import SearchSpace
@@ -250,22 +250,6 @@ class EpisodeRecord:
         return cls(generation, candidate, dict(x), score.cost, completed, score.failed,
                    message, str(bag), namespace, float(wall_s),
                    {k: _json_float(v) for k, v in score.metrics.to_dict().items()})
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write ``obj`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as f:
-            json.dump(obj, f, indent=1, allow_nan=False)
-            f.write('\n')
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 class _EpisodeLog:

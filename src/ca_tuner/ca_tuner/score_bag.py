@@ -33,6 +33,7 @@ import numpy as np
 
 from .bag import iter_bags, messages_to_trace, read_messages
 from .errors import TunerError
+from .jsonio import json_value
 from .metrics import StepMetrics, TrackingMetrics, step_metrics, tracking_metrics
 from .trace import Trace
 
@@ -82,19 +83,6 @@ class BagScore:
             'metrics': {k: json_value(v) for k, v in self.step.to_dict().items()},
             'tracking': {k: json_value(v) for k, v in self.tracking._asdict().items()},
         }
-
-
-def json_value(x: float) -> float | str | None:
-    """A float for strict JSON: finite as is, NaN as ``None`` and +-inf as ``'inf'``/``'-inf'``.
-
-    ``float()`` turns the strings back into infinities.
-    """
-    x = float(x)
-    if math.isnan(x):
-        return None
-    if math.isinf(x):
-        return 'inf' if x > 0 else '-inf'
-    return x
 
 
 def find_step_time(trace: Trace) -> float:

@@ -32,9 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -46,6 +44,7 @@ from ca_tuner.ca import CulturalAlgorithm, TuneResult, de_search, random_search
 from ca_tuner.closed_loop import Profile
 from ca_tuner.cost import MODES, BatchCost, CostWeights, make_cost, resolve_variable
 from ca_tuner.errors import TunerError
+from ca_tuner.jsonio import json_safe, write_text_atomic
 from ca_tuner.space import SearchSpace, Variable
 from it2flc_controller.controller import PARAM_RANGES, ControllerConfig
 from it2flc_controller.errors import FuzzyError
@@ -145,39 +144,12 @@ def write_params_yaml(path: Path, config: ControllerConfig, comment: str = '') -
     body = yaml.safe_dump({'/**': {'ros__parameters': config.to_params()}},
                            default_flow_style=None, sort_keys=False)
     head = ''.join(f'# {line}\n' for line in comment.splitlines())
-    _atomic_write(path, head + body)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and ``os.replace`` (atomic)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'w', encoding='utf-8') as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(path, head + body)
 
 
 def _clean(obj: Any) -> Any:
     """JSON-safe copy: non-finite floats become None, numpy scalars and arrays plain."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
+    return json_safe(obj, keep_inf=False)
 
 
 def _parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
@@ -382,7 +354,7 @@ def _run(ns: argparse.Namespace) -> int:
                 'base_params': base_params, 'generations': generations,
                 'ca_wall_s': wall_before + time.perf_counter() - t_ca,
                 'ca': solver.state_dict()}
-        _atomic_write(ckpt_path, json.dumps(_clean(ckpt)))
+        write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
         done_here += 1
         if bar is not None:
             bar.update(1)
@@ -462,7 +434,7 @@ def _finish(ns: argparse.Namespace, out: Path, settings: dict[str, Any], setup: 
                    'total': time.perf_counter() - t_start,
                    'closed_loop_sim': cost.sim_wall_s, 'metrics': cost.metrics_wall_s},
     }
-    _atomic_write(out / 'tuning.json', json.dumps(_clean(summary), indent=1))
+    write_text_atomic(out / 'tuning.json', json.dumps(_clean(summary), indent=1))
     gains = ', '.join(f'{k}={v:.6g}' for k, v in result.x_dict.items())
     write_params_yaml(out / 'controller.yaml', best_cfg,
                       comment=(f'tune_offline: {settings["mode"]} cost {result.fun:.6g} '

@@ -170,7 +170,9 @@ class ControllerNode(Node):
         if self._setpoint is None:
             return S.SAFE_NONFINITE_SETPOINT if self.refused_setpoints else S.SAFE_NO_SETPOINT
         age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
-        if age > cfg['stale_timeout_s']:
+        # too old, or stamped from the future by more than the same margin (a wrong clock):
+        # either way the state cannot be placed in time
+        if abs(age) > cfg['stale_timeout_s']:
             return S.SAFE_STALE_STATE
         return S.SAFE_NONE
 
@@ -223,7 +225,7 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ safe state
     _WHY = {S.SAFE_NO_SETPOINT: 'no setpoint received yet',
-            S.SAFE_STALE_STATE: 'state older than the stale timeout',
+            S.SAFE_STALE_STATE: 'state older (or newer) than the stale timeout',
             S.SAFE_NONFINITE_STATE: 'state with NaN/inf or absurd values',
             S.SAFE_NONFINITE_OUTPUT: 'controller computed a non-finite command',
             S.SAFE_NONFINITE_SETPOINT: 'only refused setpoints received so far'}

@@ -16,7 +16,7 @@ uint32 fault_count           # number of steps forced to 0 V since the node star
 uint32 refused_setpoints     # number of setpoints refused (NaN/inf or beyond the position limit) since start
 uint8 SAFE_NONE = 0
 uint8 SAFE_NO_SETPOINT = 1       # no setpoint received yet
-uint8 SAFE_STALE_STATE = 2       # no state within the stale-state timeout
+uint8 SAFE_STALE_STATE = 2       # no state within the stale-state timeout, or one stamped further than it from now (past or future)
 uint8 SAFE_NONFINITE_STATE = 3   # state had NaN/inf or out-of-range values
 uint8 SAFE_NONFINITE_SETPOINT = 4 # only refused (NaN/inf/absurd) setpoints received so far
 uint8 SAFE_NONFINITE_OUTPUT = 5  # controller computed a non-finite command
