@@ -33,19 +33,21 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
     import rclpy
 
     from ca_tuner.bag import read_trace
-    from ca_tuner.episode_node import EpisodeRunner, step_profile
+    from ca_tuner.episode_node import EpisodeRunner
     from it2flc_controller.bringup import Supervisor, node_commands
 
-    cmds = node_commands('', 'lockstep', str(params_file) if params_file else None)
+    # paced lockstep so that this recorder loses nothing; the episode is the deterministic one
+    # the tuner uses (reset-flagged start, setpoints scheduled on the state stamps)
+    cmds = node_commands('', 'lockstep', str(params_file) if params_file else None,
+                         plant_args=['-p', 'lockstep_max_rtf:=1.5'])
     with Supervisor(cmds, log_dir=out / 'logs' / label) as sup:
         rclpy.init()
         runner = EpisodeRunner('', use_sim_time=True)
         try:
             runner.wait_for_axis(30.0)
-            runner.reset_axis()
+            runner.confirm_setpoint(0.0)
             wall = time.monotonic()
-            res = runner.run_episode(step_profile(0.0, step, 0.2), duration,
-                                     out / f'{label}_bag', step_size_m=step)
+            res = runner.run_reset_step(0.0, step, 0.2, duration - 0.2, out / f'{label}_bag')
             wall = time.monotonic() - wall
         finally:
             runner.close()
@@ -53,7 +55,7 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
         dead = sup.dead()
         if dead:
             raise RuntimeError(f'{dead[0][0]} died (code {dead[0][1]}); see {out}/logs')
-    if not res.completed:
+    if not (res.completed and res.valid):
         raise RuntimeError(f'episode {label}: {res.message}')
     return read_trace(res.bag), res.duration_s, wall
 
@@ -133,7 +135,8 @@ def main() -> int:
         print(line)
         lines.append(f'| {title} [{unit}] | ' + ' | '.join(f'{v:.3f}' for v in vals) + ' |')
     speed = [rows[lab][4] for lab in ('default', 'tuned')]
-    print(f'[demo] lockstep ran at {speed[0]:.1f}x / {speed[1]:.1f}x real time')
+    print(f'[demo] lockstep ran at {speed[0]:.1f}x / {speed[1]:.1f}x real time '
+          '(paced at 1.5x so that the recorder keeps up)')
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for lab, style in (('default', '--'), ('tuned', '-')):
@@ -160,7 +163,8 @@ def main() -> int:
         f'V, k_pf = {tuned.k_pf:.4g} V/N. Convergence: `tune/convergence.png`.', '',
         '| metric | default (ROS) | default (core) | tuned (ROS) | tuned (core) |',
         '|---|---|---|---|---|', *lines, '',
-        f'Lockstep speed: {speed[0]:.1f}x and {speed[1]:.1f}x real time.', '',
+        f'Lockstep speed: {speed[0]:.1f}x and {speed[1]:.1f}x real time (paced at 1.5x so that '
+        'the recorder keeps up).', '',
         '![step response](step_response.png)', '',
         f'Bags: `default_bag/`, `tuned_bag/` (score them with `score_bag`).']
     (out / 'report.md').write_text('\n'.join(report) + '\n')
