@@ -55,7 +55,7 @@ def test_batched_engines_equal_scalar_loop() -> None:
         np.testing.assert_array_equal(tr.setpoint_m, fast.setpoint_m[:, b])
 
 
-def test_batch_controller_input_runs_reference_engine() -> None:
+def test_batch_controller_input_is_reset_and_runs_its_own_engine() -> None:
     """A BatchController is reset and stepped; the result equals the configs' run."""
     bc = BatchController(CONFIGS[:3])
     bc.step(0.0, 0.3, 0.0, 4e5, 3e5)  # dirty state must be reset by the run
