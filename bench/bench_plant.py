@@ -24,7 +24,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from pneu_plant_sim.integrate import (
-    PlantStepper, choose_substeps, simulate, step_batch, step_batch_numpy)
+    PlantStepper, choose_substeps, simulate, step_batch)
 from pneu_plant_sim.model import X, initial_state, project, rhs
 from pneu_plant_sim.params import PlantParams, sample, stack
 

@@ -34,7 +34,8 @@ from ros_harness import ProcessGroup, isolated_domain  # noqa: E402
 def _axis(group: ProcessGroup, mode: str, executor: str, clock_period: float = 0.01) -> None:
     env = {'PNEU_EXECUTOR': executor}
     group.start('pneu_plant_sim', 'plant_sim',
-                ['--ros-args', '-p', f'clock_mode:={mode}', '-p', f'clock_period_s:={clock_period}'],
+                ['--ros-args', '-p', f'clock_mode:={mode}',
+                 '-p', f'clock_period_s:={clock_period}'],
                 env=env, label=f'plant-{mode}-{executor}')
     group.start('it2flc_controller', 'controller',
                 ['--ros-args', '-p', f"use_sim_time:={'true' if mode == 'lockstep' else 'false'}"],
@@ -223,7 +224,8 @@ def main() -> int:
                      f'{ev / st:.2f}x vs SingleThreadedExecutor ({st:.2f}x)'))
         rows.append(('lockstep speed-up, EventsExecutor, /clock every step', f'{ev1:.2f}x', ''))
         comp = composed('lockstep', args.lockstep_seconds)
-        rows.append(('lockstep speed-up, composed (sim_axis --composed)', f"{comp['speedup']:.2f}x",
+        rows.append(('lockstep speed-up, composed (sim_axis --composed)',
+                     f"{comp['speedup']:.2f}x",
                      f"{comp['speedup'] / ev:.2f}x vs separate processes"))
         rt = realtime_latency('events', seconds)
         rs = realtime_latency('single', min(seconds, 10.0))

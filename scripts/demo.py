@@ -166,7 +166,7 @@ def main() -> int:
         f'Lockstep speed: {speed[0]:.1f}x and {speed[1]:.1f}x real time (paced at 1.5x so that '
         'the recorder keeps up).', '',
         '![step response](step_response.png)', '',
-        f'Bags: `default_bag/`, `tuned_bag/` (score them with `score_bag`).']
+        'Bags: `default_bag/`, `tuned_bag/` (score them with `score_bag`).']
     (out / 'report.md').write_text('\n'.join(report) + '\n')
     (out / 'step_metrics.json').write_text(json.dumps(
         {lab: {'ros': rows[lab][0].to_dict(), 'core': rows[lab][1].to_dict(),

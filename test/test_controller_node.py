@@ -122,7 +122,8 @@ def test_stalled_state_stream_gives_zero_volt_then_recovers(spawn, probe) -> Non
 
 def test_commands_equal_core_controller_and_carry_state_stamp(spawn, probe) -> None:
     """The node is a thin shell: its commands equal Controller.step on the same inputs."""
-    h = Harness(probe, spawn, ['-p', 'kp:=7.0', '-p', 'k_pf:=0.001', '-p', 'stale_timeout_s:=10.0'])
+    h = Harness(probe, spawn, ['-p', 'kp:=7.0', '-p', 'k_pf:=0.001',
+                               '-p', 'stale_timeout_s:=10.0'])
     h.sp_pub.publish(PositionSetpoint(position=0.1))
     probe.wait_until(lambda: h.answer(h.state(0.0))[1].safe_reason == S.SAFE_NONE, 5.0, 'go')
     core = Controller(ControllerConfig(kp=7.0, k_pf=0.001))

@@ -191,8 +191,8 @@ def test_controller_killed_valve_closes_and_restart_has_no_kick(spawn, probe) ->
 def test_plant_restart_resets_controller_filters(spawn, probe) -> None:
     """A restarted lockstep plant (its clock starts again at 0): the controller resets its
     filters, says so, and keeps commanding finite voltages."""
-    plant = spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep'],
-                        label='plant')
+    plant = spawn.start('pneu_plant_sim', 'plant_sim',
+                        ['--ros-args', '-p', 'clock_mode:=lockstep'], label='plant')
     spawn.start('it2flc_controller', 'controller', ['--ros-args', '-p', 'use_sim_time:=true'],
                 label='controller')
     node = probe.node

@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='pneu-servo developers',
     maintainer_email='pneu-servo@example.com',
-    description='Cultural algorithm tuner, metrics and cost functions, bag scoring and replay, offline and online tuning of the IT2-FLC.',
+    description=('Cultural algorithm tuner, metrics and cost functions, bag scoring and replay, '
+                 'offline and online tuning of the IT2-FLC.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

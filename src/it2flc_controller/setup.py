@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='pneu-servo developers',
     maintainer_email='pneu-servo@example.com',
-    description='Interval type-2 fuzzy logic library (Gaussian IT2 sets, Karnik-Mendel type reduction, TSK) and the PD-like IT2-FLC controller node.',
+    description=('Interval type-2 fuzzy logic library (Gaussian IT2 sets, Karnik-Mendel type '
+                 'reduction, TSK) and the PD-like IT2-FLC controller node.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

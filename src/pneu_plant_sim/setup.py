@@ -19,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='pneu-servo developers',
     maintainer_email='pneu-servo@example.com',
-    description='Nonlinear pneumatic servo actuator model (paper eqs 1-6), its linearization (eqs 7-12), and the plant_sim node.',
+    description=('Nonlinear pneumatic servo actuator model (paper eqs 1-6), its '
+                 'linearization (eqs 7-12), and the plant_sim node.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -181,7 +181,8 @@ class EpisodeRunner(Node):
                                    ('controller parameters', self._params.services_are_ready()),
                                    ('setpoint subscriber', self._sp_pub.get_subscription_count()))
                    if not ok]
-        raise TunerError(f'axis {self.ns or "/"!r} not ready after {timeout_s} s: missing {missing}')
+        raise TunerError(f'axis {self.ns or "/"!r} not ready after {timeout_s} s: '
+                         f'missing {missing}')
 
     def set_gains(self, values: Mapping[str, Any], timeout_s: float = 20.0) -> tuple[bool, str]:
         """Set controller parameters in one ``set_parameters_atomically`` call.

@@ -109,7 +109,8 @@ class ControllerNode(Node):
         for name, value in changes.items():
             if name in CHOICES and value not in CHOICES[name]:
                 return SetParametersResult(successful=False,
-                                           reason=f'{name} = {value!r} must be one of {CHOICES[name]}')
+                                           reason=f'{name} = {value!r} must be one of '
+                                                  f'{CHOICES[name]}')
         known = set(ControllerConfig().to_params())
         config_changes = {k: v for k, v in changes.items() if k in known}
         try:
