@@ -16,7 +16,7 @@ import pytest
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile
 
 from ca_tuner.bag import read_trace
 from ca_tuner.errors import BagError
@@ -147,32 +147,34 @@ def test_controller_killed_valve_closes_and_restart_has_no_kick(spawn, probe) ->
     slow = ['--ros-args', '-p', 'ka:=1.5']
     ctrl = spawn.start('it2flc_controller', 'controller', slow, label='controller')
     node = probe.node
+    latest: list[ActuatorState] = []  # depth 1: always the newest state, however slow we are
     states: list[ActuatorState] = []
-    cmds: list[ValveCommand] = []
     diags: list[ControllerState] = []
-    node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=5000))
-    node.create_subscription(ValveCommand, 'valve_command', cmds.append,
-                             QoSProfile(depth=5000,
-                                        reliability=qos_profile_sensor_data.reliability))
+    def keep_latest(m: ActuatorState) -> None:
+        latest[:] = [m]
+
+    node.create_subscription(ActuatorState, 'state', keep_latest, QoSProfile(depth=1))
     pub = node.create_publisher(PositionSetpoint, 'setpoint', 10)
-    probe.wait_until(lambda: pub.get_subscription_count() > 0 and cmds, 20.0, 'loop up')
-    pub.publish(PositionSetpoint(position=0.15))
+    probe.wait_until(lambda: pub.get_subscription_count() > 0 and latest, 20.0, 'loop up')
+
     def moving() -> bool:
         pub.publish(PositionSetpoint(position=0.15))
-        return any(abs(s.velocity) > 0.02 for s in states[-300:])
+        return bool(latest) and abs(latest[-1].velocity) > 0.02
     probe.wait_until(moving, 10.0, 'moving')
-    assert abs(states[-1].position - 0.15) > 0.01, 'the move ended before the kill'
+    assert abs(latest[-1].position - 0.15) > 0.01, 'the move ended before the kill'
+    node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=10000))
+    time.sleep(0.05)
+    kill_ns = node.get_clock().now().nanoseconds  # every command was sent before this
     os.killpg(ctrl.pid, signal.SIGKILL)
     ctrl.wait()
-    probe.wait_until(lambda: cmds and stamp_of(cmds[-1]) < stamp_of(states[-1]) - 200_000_000,
-                     5.0, 'commands to stop')
-    last_cmd = stamp_of(cmds[-1])
-    after = [s for s in states if stamp_of(s) > last_cmd]
+    probe.wait_until(lambda: states and stamp_of(states[-1]) > kill_ns + 300_000_000, 10.0,
+                     'states after the kill')
+    after = [s for s in states if stamp_of(s) > kill_ns]
     closed = [s for s in after if s.status & ActuatorState.STATUS_WATCHDOG]
     assert closed, 'the plant never reported the watchdog'
-    # valve closed at the first tick later than 20 ms after the last valid command (1 ms
-    # ticks; 5 ms allowed for the timer jitter of a loaded 2-core machine)
-    assert stamp_of(closed[0]) - last_cmd <= 20_000_000 + 5_000_000
+    # valve closed at the first tick later than 20 ms after the last valid command, which came
+    # before the kill (1 ms ticks; 5 ms allowed for the timer jitter of a loaded 2-core machine)
+    assert stamp_of(closed[0]) - kill_ns <= 20_000_000 + 5_000_000
     assert abs(after[-1].spool_position) < 1e-9  # spool back at centre
     node.create_subscription(ControllerState, 'controller_state', diags.append,
                              QoSProfile(depth=1000))
