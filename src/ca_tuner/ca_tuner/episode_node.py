@@ -331,6 +331,20 @@ class EpisodeRunner(Node):
                     self._abort = f'pressure {p!r} Pa outside the safety band'
 
     # ------------------------------------------------------------------ episodes
+    def _wait_episode(self, running: Callable[[], bool], wall_timeout_s: float
+                      ) -> tuple[str, bool, bool]:
+        """Wait while ``running()``; ``(message, completed, valid)`` of the episode."""
+        deadline = time.monotonic() + wall_timeout_s
+        while running():
+            if self._invalid:
+                return f'invalid: {self._invalid}', False, False
+            if self._abort:
+                return f'aborted: {self._abort}', False, True
+            if time.monotonic() > deadline:
+                return f'wall timeout after {wall_timeout_s} s', False, True
+            time.sleep(0.002)
+        return 'completed', True, True
+
     def run_episode(self, profile: Profile, duration_s: float, bag_path: Path | str | None,
                     *, storage: str = 'mcap', step_size_m: float = 0.0,
                     limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0,
@@ -383,21 +397,8 @@ class EpisodeRunner(Node):
             # then be logged after the states it applies to
             last = self._last_state
         self.publish_setpoint(profile(0.0), last.header.stamp if last is not None else None)
-        deadline = time.monotonic() + wall_timeout_s
-        message = 'completed'
-        completed = valid = True
         try:
-            while running():
-                if self._invalid:
-                    message, completed, valid = f'invalid: {self._invalid}', False, False
-                    break
-                if self._abort:
-                    message, completed = f'aborted: {self._abort}', False
-                    break
-                if time.monotonic() > deadline:
-                    message, completed = f'wall timeout after {wall_timeout_s} s', False
-                    break
-                time.sleep(0.002)
+            message, completed, valid = self._wait_episode(running, wall_timeout_s)
         finally:
             with self._lock:
                 self._profile = None
@@ -450,7 +451,7 @@ class EpisodeRunner(Node):
         """
         self._limits = limits or SafetyLimits()
         self._step_size, self._start_m = step_m, start_m
-        self._abort, self._seen_end, self._taken_ns = None, False, None
+        self._abort, self._invalid, self._seen_end, self._taken_ns = None, None, False, None
         self._last_seq, self._lost = None, 0
         self._target = float(start_m + step_m)
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
@@ -479,15 +480,8 @@ class EpisodeRunner(Node):
                 for topic, t, data in early:
                     if t_r <= t <= t_end:
                         bag.write_cdr(topic, data, t)
-            deadline = time.monotonic() + wall_timeout_s
-            while not self._seen_end:
-                if self._abort:
-                    message, completed = f'aborted: {self._abort}', False
-                    break
-                if time.monotonic() > deadline:
-                    message, completed = f'wall timeout after {wall_timeout_s} s', False
-                    break
-                time.sleep(0.002)
+            message, completed, valid = self._wait_episode(lambda: not self._seen_end,
+                                                           wall_timeout_s)
             time.sleep(0.05)  # the command and diagnostics of the last state
             if completed and self._taken_ns != self._step_ns:
                 valid = False
