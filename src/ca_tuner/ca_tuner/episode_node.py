@@ -143,6 +143,7 @@ class EpisodeRunner(Node):
         self._start_m = 0.0
         self._last_seq: int | None = None
         self._lost = 0
+        self._n_window = 0
         self._executor = EventsExecutor()
         self._executor.add_node(self)
         self._spinning = True
@@ -416,6 +417,7 @@ class EpisodeRunner(Node):
         if lo <= stamp <= hi:
             self._wbag.write_cdr(topic, serialize_message(msg), stamp)  # type: ignore[union-attr]
             if topic == 'state':
+                self._n_window += 1
                 if self._last_seq is not None and msg.sequence != self._last_seq + 1:
                     self._lost += 1
                 self._last_seq = msg.sequence
@@ -452,7 +454,7 @@ class EpisodeRunner(Node):
         self._limits = limits or SafetyLimits()
         self._step_size, self._start_m = step_m, start_m
         self._abort, self._invalid, self._seen_end, self._taken_ns = None, None, False, None
-        self._last_seq, self._lost = None, 0
+        self._last_seq, self._lost, self._n_window = None, 0, 0
         self._target = float(start_m + step_m)
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
         with self._lock:
@@ -496,7 +498,8 @@ class EpisodeRunner(Node):
                 self._wbag, self._window, self._prebuf = None, None, []
                 path = bag.close()
         return EpisodeResult(bag=path, completed=completed, message=message,
-                             n_states=0, duration_s=hold_s + episode_s, valid=valid)
+                             n_states=self._n_window, duration_s=hold_s + episode_s,
+                             valid=valid)
 
     def close(self) -> None:
         """Stop spinning and destroy the nodes."""

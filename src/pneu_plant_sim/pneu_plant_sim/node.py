@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 
 from .errors import PlantError
 from .integrate import Disturbance, PlantStepper, SensorModel
-from .model import N_STATE, P1, P2, V, X, XV, initial_state
+from .model import P1, P2, V, X, XV, initial_state
 from .params import _UNITS, FIELD_NAMES, PARAM_RANGES, PlantParams
 
 #: node parameters other than the plant's: name -> (default, (min, max) or None, description)
@@ -174,7 +174,6 @@ class PlantSimNode(Node):
             self._last_valid_ns = 0
             self._refused = False
             self._watchdog = False
-            self._awaiting_ns = 0
             self._wait_start = time.monotonic()
             self._rng = np.random.default_rng(int(cfg['noise_seed']))
             self.watchdog_events = 0
@@ -245,10 +244,9 @@ class PlantSimNode(Node):
         fd = float(self._cfg['disturbance'].force_at(self._t_ns * 1e-9))
         self._stepper.step(u, fd)
         self._t_ns += self._dt_ns
-        self._fd = fd
         self._publish()
 
-    def _publish(self, now_ns: int | None = None) -> None:
+    def _publish(self) -> None:
         s = self._stepper.state
         if self._noisy:
             s = self._cfg['sensor'].apply(s, self._rng)
@@ -260,7 +258,7 @@ class PlantSimNode(Node):
                 self._clock_pub.publish(self._clock_msg)
                 self._next_clock_ns = self._t_ns + round(self._cfg['clock_period_s'] * 1e9)
         else:
-            stamp = self.get_clock().now().to_msg() if now_ns is None else _stamp(now_ns)
+            stamp = self.get_clock().now().to_msg()
         m.header.stamp = stamp
         m.position, m.velocity = float(s[X]), float(s[V])
         m.pressure_1, m.pressure_2, m.spool_position = float(s[P1]), float(s[P2]), float(s[XV])
@@ -278,7 +276,6 @@ class PlantSimNode(Node):
         m.sequence = self._sequence
         self._state_pub.publish(m)
         self._last_stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        self._awaiting_ns = self._t_ns
         self._wait_start = time.monotonic()
 
     def _on_realtime_timer(self) -> None:
@@ -365,4 +362,4 @@ if __name__ == '__main__':
     main()
 
 
-__all__ = ['PlantSimNode', 'main', 'N_STATE']
+__all__ = ['PlantSimNode', 'main']
