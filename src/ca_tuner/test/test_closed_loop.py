@@ -18,8 +18,10 @@ NOMINAL = PlantParams.nominal()
 CONFIGS = [
     ControllerConfig(),
     ControllerConfig(controller_type='t1', kp=8.0),
-    ControllerConfig(controller_type='pid', ki=20.0, ka=40.0),
-    ControllerConfig(controller_type='pid', ki=20.0, antiwindup_strategy='none'),
+    # (gains pinned to the fuzzy scaling, the PID defaults before DEFAULT_GAINS['pid'])
+    ControllerConfig(controller_type='pid', kp=5.0, kd=0.1, ki=20.0, ka=40.0),
+    ControllerConfig(controller_type='pid', kp=5.0, kd=0.1, ka=12.0, ki=20.0,
+                     antiwindup_strategy='none'),
     ControllerConfig(k_pf=0.02, kp=12.0, ka=30.0),
     ControllerConfig(derivative_on='error', kd=0.2, e_sigma_upper=(0.6, 0.9, 0.6)),
 ]
@@ -165,3 +167,31 @@ def test_bad_arguments_raise_tuner_error() -> None:
         simulate_closed_loop(CONFIGS[:1], NOMINAL, Profile.step(), 0.1, engine='gpu')
     with pytest.raises(TunerError, match='profile must be'):
         simulate_closed_loop(CONFIGS[:1], NOMINAL, 0.1, 0.1)  # type: ignore[arg-type]
+
+
+def test_saturated_pd_reaches_setpoint_in_every_engine() -> None:
+    """A PD (ki = 0) with back-calculation anti-windup and a +-1 V output limit saturates on
+    a 0.1 m step and still ends on target, as with antiwindup_strategy='none': ki = 0 leaves
+    no integral state for the back-calculation to wind (regression: it ended 38 mm short).
+
+    Scalar loop, reference and compiled batch engines; the 'none' run is the same loop.
+    """
+    pd = ControllerConfig(controller_type='pid', kp=17.5, kd=0.169, ka=1.0, ki=0.0,
+                          u_min=-1.0, u_max=1.0)
+    none = pd.replace(antiwindup_strategy='none')
+    prof, t_end = Profile.step(0.1), 3.0
+    tr = simulate_scalar(pd, NOMINAL, prof, t_end)
+    runs = {engine: simulate_closed_loop([pd, none], NOMINAL, prof, t_end, engine=engine)
+            for engine in ('reference', 'fast')}
+    finals = {'scalar': tr.setpoint_m[-1] - tr.position_m[-1],
+              **{e: res.setpoint_m[-1, 0] - res.position_m[-1, 0] for e, res in runs.items()}}
+    assert all(abs(err) < 1e-5 for err in finals.values()), finals  # 0.01 % of the step
+    assert tr.saturated.sum() > 10  # the limit is really reached
+    np.testing.assert_array_equal(tr.command_v, simulate_scalar(none, NOMINAL, prof,
+                                                                t_end).command_v)
+    for res in runs.values():
+        assert res.saturated[:, 0].sum() > 10
+        np.testing.assert_array_equal(res.command_v[:, 0], res.command_v[:, 1])
+        np.testing.assert_allclose(res.position_m[:, 0], tr.position_m, rtol=0, atol=1e-8)
+    m = step_metrics(tr.t_s, tr.setpoint_m, tr.position_m, tr.command_v, saturated=tr.saturated)
+    assert m.settling_time_s < 1.0 and m.overshoot_pct < 1.0

@@ -9,7 +9,8 @@ Signal flow of one step (all three ``controller_type`` values share it)::
     'it2': [z_l, z_r] = FLS(x1, x2)                 Table 2 rule base, KM (eqs 14-18)
            core = Ka (z_l + z_r) / 2                eq 19 [V]
     't1' : same with zero footprint (sigma = (sigma_lower + sigma_upper)/2, level midpoints)
-    'pid': core = Ka (Kp e + Kd de) + w             w: integral state [V], back-calculation
+    'pid': core = Ka (Kp e + Kd de) + w             w: integral term [V], back-calculation
+                                                    (none when Ka Ki = 0)
     F  = A (p1 - p2),  F_hp = W(s) F,  W(s) = tau_w s / (tau_w s + 1)   piston force [N]
     cmd_unsat = core - k_pf F_hp                    [V]
     command   = clip(cmd_unsat, u_min, u_max)       [V]
@@ -29,6 +30,16 @@ Discretization (backward Euler at the measured ``dt``)::
     de_k   = (tau_d de_{k-1} + s_k - s_{k-1}) / (tau_d + dt)      s = e or -y
     F_hp,k = tau_w / (tau_w + dt) (F_hp,{k-1} + F_k - F_{k-1})
     w_k    = w_{k-1} + dt Ka Ki e_k + min(kt dt, 1) (command_{k-1} - cmd_unsat_{k-1})
+                                                              if Ka Ki > 0, else w_k = 0
+
+The integral state ``w`` is the integral term itself [V]: the integral of
+``Ka Ki e + kt (command - cmd_unsat)`` (back-calculation, ``kt = 1/T_t``; the term ``kt dt`` is
+capped at 1 so that a large ``kt dt`` cannot overshoot). As in textbook back-calculation
+(Astrom & Hagglund; control_toolbox ``Pid`` updates ``i_term`` only for a nonzero ``i_gain``),
+the tracking term only corrects an integrator that exists: with ``Ka Ki = 0`` (a PD) there is
+no integral state, ``w`` is exactly 0 whatever the saturation (otherwise the tracking term
+alone would integrate the saturation excess into a permanent offset), and a ``w`` left by an
+earlier config with ``Ki > 0`` is dropped at the next step.
 
 The first step after construction or :meth:`Controller.reset` has no ``dt``: the rate and the
 washout output are 0 and the integrator does not move (no kick at start-up).
@@ -42,6 +53,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from types import MappingProxyType
 from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
@@ -52,9 +64,9 @@ from .rules import (N_LEVELS, N_SETS, IT2FLS, CompiledFLS, StackedFLS, compiled_
                     compiled_eval_batch, stack_compiled)
 from .sets import GaussianUncertainStd
 
-__all__ = ['ANTIWINDUP_STRATEGIES', 'CONTROLLER_TYPES', 'DERIVATIVE_SOURCES', 'ENGINES',
-           'PARAM_RANGES', 'BatchController', 'BatchOutput', 'Controller', 'ControllerConfig',
-           'ParamRange', 'StepOutput', 'fls_from_config']
+__all__ = ['ANTIWINDUP_STRATEGIES', 'CONTROLLER_TYPES', 'DEFAULT_GAINS', 'DERIVATIVE_SOURCES',
+           'ENGINES', 'PARAM_RANGES', 'BatchController', 'BatchOutput', 'Controller',
+           'ControllerConfig', 'ParamRange', 'StepOutput', 'fls_from_config']
 
 CONTROLLER_TYPES = ('it2', 't1', 'pid')
 DERIVATIVE_SOURCES = ('measurement', 'error')
@@ -78,6 +90,47 @@ DEFAULT_SIGMA_UPPER = (0.6, 0.6, 0.6)
 DEFAULT_LEVELS_LOWER = (-1.05, -0.55, -0.05, 0.45, 0.95)
 #: Consequent levels L1..L5, upper ends.
 DEFAULT_LEVELS_UPPER = (-0.95, -0.45, 0.05, 0.55, 1.05)
+
+#: Gains of the fuzzy types (it2 and t1): ``kp`` 1/m, ``kd`` s/m, ``ka`` V (see
+#: :class:`ControllerConfig` and the README: universe edge at e = 0.2 m and de = 10 m/s,
+#: 12 V at the corner output; small-signal 21 V/m and 0.42 V s/m for 'it2').
+_FUZZY_GAINS = {'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
+
+#: PD baseline gains: ``ka = 1`` so ``kp`` = 15 V/m and ``kd`` = 0.2 V s/m are the proportional
+#: and derivative gains themselves, ``ki = 0`` (the shared default).
+#:
+#: Designed on the nominal linearization (``pneu_plant_sim.linear.plant_tf`` at
+#: ``PlantParams.nominal()``: G = 1723.1 / ((tau_v s + 1) s (s^2 + 36.65 s + 2055.8)) m/V,
+#: an integrator with the lightly damped pneumatic mode at 45.3 rad/s, zeta 0.40, which bounds
+#: the gain) with the loop of ``ca_tuner.evaluate.loop_tf`` (tau_d = 2 ms, derivative on the
+#: measurement, half-period ZOH delay at 1 kHz) and ``pneu_plant_sim.linear.margins``: a grid
+#: kp 5..60 V/m x kd 0..1 V s/m (ka = 1) kept the points with GM >= 6 dB and PM >= 45 deg,
+#: then a 0.1 m step on the nonlinear nominal plant (``ca_tuner.closed_loop``, 1 ms, 3 s) and
+#: on the 32 Table 1 corners ranked them (settling, worst-corner GM). kp = 15, kd = 0.2 keeps
+#: the worst corner's gain margin above 7 dB while settling about as fast as the IT2 default
+#: (0.34 s against 0.31 s; kp = 17.5 settles in 0.23 s but leaves the worst corner 6.0 dB).
+#: Measured (nominal):
+#: GM 10.3 dB at 52 rad/s, PM 81.6 deg at 13.6 rad/s; 0.1 m step: rise (10-90 %) 0.17 s, 2 %
+#: settling 0.34 s, overshoot < 0.001 %, no saturation, final error < 1e-14 m; a 40 N load
+#: step: peak deviation 10.3 mm, no offset. Worst of the 32 corners: GM 7.4 dB, PM 83 deg,
+#: settling 0.57 s, overshoot 0.15 %. (The former defaults, the fuzzy gains read as a PID,
+#: 60 V/m and 1.2 V s/m, are linearly unstable: GM -1.3 dB, PM -5.7 deg.)
+#: ``ki = 0``: the valve-cylinder integrates, so the PD already has no steady-state error
+#: for a step or a constant load (integral action only slows the settling: ki = 5 1/(m s)
+#: gave 2.9 % overshoot and 1.7 s settling).
+_PID_GAINS = {'kp': 15.0, 'kd': 0.2, 'ka': 1.0}
+
+#: Default ``kp, kd, ka`` per controller type, taken by a :class:`ControllerConfig` that does
+#: not give them (or gives ``None``); given values always win. Every entry is stable with
+#: margin on the nominal plant (tested in ``ca_tuner/test/test_defaults.py``).
+DEFAULT_GAINS: Mapping[str, Mapping[str, float]] = MappingProxyType({
+    'it2': MappingProxyType(dict(_FUZZY_GAINS)),
+    't1': MappingProxyType(dict(_FUZZY_GAINS)),
+    'pid': MappingProxyType(dict(_PID_GAINS)),
+})
+#: Field default meaning "the controller type's entry of DEFAULT_GAINS".
+_TYPE_DEFAULT: Any = None
+_TYPE_GAIN_FIELDS = ('kp', 'kd', 'ka')
 
 
 class ParamRange(NamedTuple):
@@ -134,17 +187,22 @@ class ControllerConfig:
         ``'it2'`` (IT2-FLC, the paper's), ``'t1'`` (type-1 FLC, same structure, zero
         footprint) or ``'pid'`` (PID with anti-windup).
     kp : float
-        Error scaling [1/m]. Default 5: the universe edge at e = 0.2 m, so a 0.1 m step starts
-        on the linear-ish part of the surface (x1 = 0.5).
+        Error scaling [1/m]. Default per type (:data:`DEFAULT_GAINS`, used when not given or
+        ``None``): 5 for 'it2' and 't1', the universe edge at e = 0.2 m, so a 0.1 m step starts
+        on the linear-ish part of the surface (x1 = 0.5); 15 for 'pid' (15 V/m with ka = 1).
     kd : float
-        Error-rate scaling [s/m]. Default 0.1: the edge at 10 m/s (above the axis' top speed).
+        Error-rate scaling [s/m]. Default 0.1 for the fuzzy types: the edge at 10 m/s (above
+        the axis' top speed); 0.2 for 'pid' (0.2 V s/m).
     ka : float
-        Output gain [V]. Default 12: the corner z(1, 1) = 0.88 maps to about the 10 V limit;
-        small-signal proportional gain Ka Kp dz/dx1(0) = 12 * 5 * 0.35 = 21 V/m.
+        Output gain [V]. Default 12 for the fuzzy types: the corner z(1, 1) = 0.88 maps to
+        about the 10 V limit; small-signal proportional gain Ka Kp dz/dx1(0) = 12 * 5 * 0.35 =
+        21 V/m. 1 for 'pid' (``kp``, ``kd`` are then the PD gains themselves).
     ki : float
-        PID integral gain [1/(m s)] (``Ka Ki`` in V/(m s)); ignored by the fuzzy types.
+        PID integral gain [1/(m s)] (``Ka Ki`` in V/(m s)); ignored by the fuzzy types. 0 (the
+        default) is a PD: no integral state at all, whatever ``antiwindup_strategy``.
     kt : float
-        PID back-calculation gain [1/s] (inverse tracking time constant).
+        PID back-calculation gain [1/s] (inverse tracking time constant); acts only when
+        ``Ka Ki > 0``.
     antiwindup_strategy : str
         ``'back_calculation'`` or ``'none'`` (PID only).
     e_centers, de_centers : tuple of 3 float
@@ -171,9 +229,9 @@ class ControllerConfig:
     """
 
     controller_type: str = 'it2'
-    kp: float = 5.0
-    kd: float = 0.1
-    ka: float = 12.0
+    kp: float = _TYPE_DEFAULT
+    kd: float = _TYPE_DEFAULT
+    ka: float = _TYPE_DEFAULT
     ki: float = 0.0
     kt: float = 100.0
     antiwindup_strategy: str = 'back_calculation'
@@ -196,7 +254,16 @@ class ControllerConfig:
     piston_area_m2: float = 10.6e-4
 
     def __post_init__(self) -> None:
-        # Normalize (ROS hands over lists and ints), then validate.
+        # Fill the per-type gain defaults, normalize (ROS hands over lists and ints), then
+        # validate.
+        if any(getattr(self, k) is None for k in _TYPE_GAIN_FIELDS):
+            ctype = self.controller_type
+            if not isinstance(ctype, str) or ctype not in DEFAULT_GAINS:
+                msg = f'controller_type={ctype!r} is not one of {CONTROLLER_TYPES!r}'
+                raise FuzzyError(msg)
+            for k, v in DEFAULT_GAINS[ctype].items():
+                if getattr(self, k) is None:
+                    object.__setattr__(self, k, v)
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in _CHOICES:
@@ -265,7 +332,12 @@ class ControllerConfig:
                 raise FuzzyError(msg)
 
     def replace(self, **changes: Any) -> ControllerConfig:
-        """A validated copy with ``changes`` applied (:class:`FuzzyError` if invalid)."""
+        """A validated copy with ``changes`` applied (:class:`FuzzyError` if invalid).
+
+        The other fields are kept as they are, gains included: ``replace(controller_type=
+        'pid')`` keeps the fuzzy gains; add ``kp=None, kd=None, ka=None`` for the new type's
+        :data:`DEFAULT_GAINS`.
+        """
         unknown = set(changes) - {f.name for f in fields(self)}
         if unknown:
             msg = f'unknown config field(s) {sorted(unknown)!r}'
@@ -278,8 +350,14 @@ class ControllerConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> ControllerConfig:
-        """Build from a mapping of field values (missing fields take the defaults)."""
-        return cls().replace(**dict(params))
+        """Build from a mapping of field values; missing fields take the defaults, the gains
+        ``kp, kd, ka`` those of the given ``controller_type`` (:data:`DEFAULT_GAINS`)."""
+        changes = dict(params)
+        unknown = set(changes) - {f.name for f in fields(cls)}
+        if unknown:
+            msg = f'unknown config field(s) {sorted(unknown)!r}'
+            raise FuzzyError(msg)
+        return cls(**changes)
 
 
 def fls_from_config(config: ControllerConfig, reducer: str = 'switch') -> IT2FLS:
@@ -345,6 +423,7 @@ class _Consts(NamedTuple):
     ka: float
     ki: float
     kt: float
+    integral: bool  # pid with Ka Ki > 0: has an integral state
     antiwindup: bool
     meas: bool
     tau_d: float
@@ -365,6 +444,7 @@ def _consts(config: ControllerConfig) -> _Consts:
         kind=1 if config.controller_type == 'pid' else 0,
         fls=fls_from_config(config).compile(),
         kp=config.kp, kd=config.kd, ka=config.ka, ki=config.ki, kt=config.kt,
+        integral=config.controller_type == 'pid' and config.ka * config.ki != 0.0,
         antiwindup=config.antiwindup_strategy == 'back_calculation',
         meas=config.derivative_on == 'measurement', tau_d=config.tau_d,
         umin=config.universe_min, umax=config.universe_max,
@@ -408,7 +488,7 @@ class Controller:
 
     @property
     def integral(self) -> float:
-        """PID integral state ``w`` [V]."""
+        """PID integral state ``w`` [V] (the integral term; 0 without one, ``Ka Ki = 0``)."""
         return self._w
 
     def reset(self) -> None:
@@ -481,12 +561,14 @@ class Controller:
             ds = (self._y - y) if c.meas else (e - (self._r - self._y))
             d = (c.tau_d * self._d + ds) / (c.tau_d + dt)
             fhp = c.tau_w / (c.tau_w + dt) * (self._fhp + force - self._f)
-            if c.kind == 1:
+            if c.integral:
                 w = w + dt * c.ka * c.ki * e
                 if c.antiwindup:
                     last: StepOutput = self._last  # type: ignore[assignment]
                     g = c.kt * dt
                     w = w + (g if g < 1.0 else 1.0) * (last.command - last.cmd_unsat)
+        if not c.integral:
+            w = 0.0  # no integral term: a PD (Ka Ki = 0) or a fuzzy type
         if c.kind == 0:
             x1 = c.kp * e
             x1 = c.umin if x1 < c.umin else (c.umax if x1 > c.umax else x1)
@@ -658,11 +740,13 @@ class BatchController:
                                             'umax', 'u_min', 'u_max', 'k_pf', 'tau_w', 'area')}
         arr['pid'] = np.array([k.kind == 1 for k in consts])
         arr['aw'] = np.array([k.antiwindup for k in consts])
+        arr['integral'] = np.array([k.integral for k in consts])
         arr['meas'] = np.array([k.meas for k in consts])
         fls: StackedFLS = stack_compiled([k.fls for k in consts])
         self._configs, self._a, self._fls = configs, arr, fls
         self._any_fuzzy = not bool(arr['pid'].all())
         self._any_pid = bool(arr['pid'].any())
+        self._any_integral = bool(arr['integral'].any())
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Reset all members, or those where the boolean ``mask`` (B,) is true."""
@@ -694,7 +778,7 @@ class BatchController:
 
     @property
     def integral(self) -> np.ndarray:
-        """PID integral states ``w`` [V], shape (B,)."""
+        """PID integral states ``w`` [V], shape (B,) (0 where ``Ka Ki = 0``)."""
         if self._fast is not None:
             return self._state[6].copy()
         return self._w.copy()
@@ -773,12 +857,13 @@ class BatchController:
         d = np.where(first, 0.0, (a['tau_d'] * self._d + ds) / (a['tau_d'] + dt))
         fhp = np.where(first, 0.0, a['tau_w'] / (a['tau_w'] + dt) * (self._fhp + force - self._f))
         w = self._w
-        if self._any_pid:
+        if self._any_integral:
             w_new = w + dt * a['ka'] * a['ki'] * e
             g = np.minimum(a['kt'] * dt, 1.0)
             w_aw = w_new + g * (self._last.command - self._last.cmd_unsat)
             w_new = np.where(a['aw'], w_aw, w_new)
-            w = np.where(a['pid'] & ~first, w_new, w)
+            w = np.where(a['integral'] & ~first, w_new, w)
+        w = np.where(a['integral'], w, 0.0)  # no integral term: PD (Ka Ki = 0) or fuzzy
         if self._any_fuzzy:
             x1 = np.clip(a['kp'] * e, a['umin'], a['umax'])
             x2 = np.clip(a['kd'] * d, a['umin'], a['umax'])

@@ -4,8 +4,9 @@ One call of :func:`batch_step` is one control step of ``B`` members, with the eq
 :mod:`it2flc_controller.controller` (module docstring, README "Controller equations") in the
 same order of floating-point operations as the reference engine: fuzzy sets and merged firing
 levels as :func:`~it2flc_controller.rules.compiled_eval_batch`, the exact switch-point type
-reduction over the five sorted levels, PD/PID, back-calculation anti-windup and the
-pressure-feedback washout. The two engines differ only where the compiled ``exp`` and
+reduction over the five sorted levels, PD/PID, back-calculation anti-windup (only for members
+with an integral state, ``Ka Ki != 0``; a PD's ``w`` stays exactly 0) and the pressure-feedback
+washout. The two engines differ only where the compiled ``exp`` and
 ``numpy.exp`` round differently (relative 1e-15 on the command, 1e-12 in the tests).
 
 This module is the controller core's fast path, not a second controller: the constants come
@@ -151,7 +152,9 @@ def batch_step(inp: np.ndarray, cst: np.ndarray, fls: np.ndarray, order_l: np.nd
         e = r - y
         force = cst[12, b] * (inp[3, b] - inp[4, b])
         pid = cst[13, b] != 0.0
-        w = state[_W, b]
+        # an integral state only with a nonzero integral gain Ka Ki (a PD has none)
+        integ = pid and cst[2, b] * cst[3, b] != 0.0
+        w = state[_W, b] if integ else 0.0
         if first:
             d = 0.0
             fhp = 0.0
@@ -162,7 +165,7 @@ def batch_step(inp: np.ndarray, cst: np.ndarray, fls: np.ndarray, order_l: np.nd
                 ds = e - (state[_R, b] - state[_Y, b])
             d = (cst[5, b] * state[_D, b] + ds) / (cst[5, b] + dt)
             fhp = cst[11, b] / (cst[11, b] + dt) * (state[_FHP, b] + force - state[_F, b])
-            if pid:
+            if integ:
                 w = w + dt * cst[2, b] * cst[3, b] * e
                 if cst[14, b] != 0.0:
                     g = min(cst[4, b] * dt, 1.0)

@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from it2flc_controller.controller import (PARAM_RANGES, BatchController, Controller,
-                                          ControllerConfig, fls_from_config)
+from it2flc_controller.controller import (CONTROLLER_TYPES, DEFAULT_GAINS, PARAM_RANGES,
+                                          BatchController, Controller, ControllerConfig,
+                                          fls_from_config)
 from it2flc_controller.errors import FuzzyError
 
 P0 = 3.7e5
@@ -43,6 +44,29 @@ def test_controller_config_defaults_valid_and_listed():
         for x in (v if isinstance(v, tuple) else (v,)):
             assert rng.min <= x <= rng.max
     assert ControllerConfig.from_params(cfg.to_params()) == cfg
+
+
+def test_controller_config_per_type_default_gains():
+    """kp, kd, ka not given (or None) take the type's DEFAULT_GAINS; given values win;
+    from_params fills by the given type; replace keeps the gains unless they are None."""
+    assert set(DEFAULT_GAINS) == set(CONTROLLER_TYPES)
+    for kind in CONTROLLER_TYPES:
+        cfg = ControllerConfig(controller_type=kind)
+        assert {k: getattr(cfg, k) for k in ('kp', 'kd', 'ka')} == dict(DEFAULT_GAINS[kind])
+        assert ControllerConfig.from_params({'controller_type': kind}) == cfg
+        assert ControllerConfig.from_params(cfg.to_params()) == cfg
+    pid = ControllerConfig(controller_type='pid')
+    assert (pid.kp, pid.kd, pid.ka) != (ControllerConfig().kp, ControllerConfig().kd,
+                                        ControllerConfig().ka)
+    assert ControllerConfig(controller_type='pid', kp=3).kp == 3.0
+    assert ControllerConfig(controller_type='pid', kp=3).kd == DEFAULT_GAINS['pid']['kd']
+    assert ControllerConfig().replace(controller_type='pid').kp == ControllerConfig().kp
+    assert ControllerConfig().replace(controller_type='pid', kp=None, kd=None,
+                                      ka=None) == pid
+    with pytest.raises(FuzzyError, match=r"controller_type='fuzzy' is not one of"):
+        ControllerConfig(controller_type='fuzzy')
+    with pytest.raises(FuzzyError, match=r"unknown config field\(s\) \['gain'\]"):
+        ControllerConfig.from_params({'gain': 1.0})
 
 
 @pytest.mark.parametrize(('changes', 'match'), [
@@ -184,6 +208,78 @@ def test_controller_pid_antiwindup_recovers_quickly():
     t_aw = next(k for k in range(1000, 2000) if aw[k].command < 10.0)
     t_nw = next((k for k in range(1000, 2000) if nw[k].command < 10.0), 2000)
     assert t_aw - 1000 < 5 < t_nw - 1000
+
+
+#: A saturating PD (ki = 0): 17.5 V/m, 0.169 V s/m, output limited to +-1 V.
+SAT_PD = ControllerConfig(controller_type='pid', kp=17.5, kd=0.169, ka=1.0, ki=0.0, kt=100.0,
+                          u_min=-1.0, u_max=1.0)
+
+
+def _sat_pd_inputs(n=600):
+    """A 0.1 m setpoint and a position creeping towards it: saturated, then not."""
+    r = np.full(n, 0.1)
+    y = 0.1 * (1.0 - np.exp(-np.arange(n) * DT / 0.15))
+    return r, y
+
+
+def test_controller_pid_ki_zero_has_no_integral_state():
+    """ki = 0 (a PD): back-calculation has nothing to act on, the integral stays exactly 0
+    through saturation and the outputs equal antiwindup_strategy='none' bit for bit."""
+    r, y = _sat_pd_inputs()
+    aw, nw = Controller(SAT_PD), Controller(SAT_PD.replace(antiwindup_strategy='none'))
+    out_aw, out_nw = [], []
+    for k in range(len(y)):
+        out_aw.append(aw.step(k * DT, r[k], y[k], P0, P0))
+        out_nw.append(nw.step(k * DT, r[k], y[k], P0, P0))
+        assert aw.integral == 0.0, k
+    assert sum(o.saturated for o in out_aw) > 50 and not out_aw[-1].saturated
+    assert out_aw == out_nw
+    # the unsaturated command is the PD law itself: Ka (Kp e + Kd de), no hidden offset
+    last = out_aw[-1]
+    assert last.cmd_unsat == 1.0 * (17.5 * last.error + 0.169 * last.error_rate)
+
+
+def test_controller_batch_pid_ki_zero_has_no_integral_state():
+    """The reference batch engine: the saturated PD keeps integral 0 and equals 'none'."""
+    r, y = _sat_pd_inputs()
+    cfgs = [SAT_PD, SAT_PD.replace(antiwindup_strategy='none'), SAT_PD.replace(ki=5.0)]
+    b = BatchController(cfgs, engine='reference')
+    scal = Controller(SAT_PD)
+    for k in range(len(y)):
+        o = b.step(k * DT, r[k], y[k], P0, P0)
+        s = scal.step(k * DT, r[k], y[k], P0, P0)
+        assert b.integral[0] == 0.0 and b.integral[1] == 0.0, k
+        assert o.command[0] == o.command[1] == s.command, k
+        assert o.cmd_unsat[0] == o.cmd_unsat[1] == s.cmd_unsat, k
+    assert b.integral[2] != 0.0  # ki > 0 has an integral state (back-calculated here)
+
+
+@pytest.mark.parametrize('engine', ['scalar', 'reference', 'fast'])
+def test_controller_pid_switch_to_ki_zero_drops_the_integral(engine):
+    """A saturated PID with ki > 0 winds w; set to ki = 0, the next step has no integral term
+    (w = 0, cmd_unsat = Ka (Kp e + Kd de)), in every engine."""
+    if engine == 'fast':
+        pytest.importorskip('numba')
+    cfg = SAT_PD.replace(ki=50.0)
+    r, y = _sat_pd_inputs(100)
+    if engine == 'scalar':
+        c = Controller(cfg)
+        for k in range(100):
+            c.step(k * DT, r[k], y[k], P0, P0)
+        assert c.integral != 0.0
+        c.set_config(SAT_PD)
+        o = c.step(100 * DT, 0.1, 0.05, P0, P0)
+        w, unsat, e, d = c.integral, o.cmd_unsat, o.error, o.error_rate
+    else:
+        b = BatchController(cfg, n=1, engine=engine)
+        for k in range(100):
+            b.step(k * DT, r[k], y[k], P0, P0)
+        assert b.integral[0] != 0.0
+        b.set_configs([SAT_PD])
+        o = b.step(100 * DT, 0.1, 0.05, P0, P0)
+        w, unsat, e, d = b.integral[0], o.cmd_unsat[0], o.error[0], o.error_rate[0]
+    assert w == 0.0
+    assert unsat == 1.0 * (17.5 * e + 0.169 * d)
 
 
 def test_controller_pid_integrates_error():

@@ -24,7 +24,9 @@ def mixed_configs(n, rng):
         lv = np.sort(rng.uniform(-1, 1, 5))
         cfgs.append(ControllerConfig(
             controller_type=kinds[i % 3], kp=rng.uniform(1, 60), kd=rng.uniform(0.01, 1),
-            ka=rng.uniform(2, 40), ki=rng.uniform(0, 50), kt=rng.uniform(10, 2000),
+            # every fourth member is a PD (ki = 0: no integral state, also saturated)
+            ka=rng.uniform(2, 40), ki=(0.0 if i % 4 == 2 else 1.0) * rng.uniform(0, 50),
+            kt=rng.uniform(10, 2000),
             e_centers=tuple(np.sort(rng.uniform(-1, 1, 3)) + (-0.01, 0.0, 0.01)),
             e_sigma_lower=tuple(sl), e_sigma_upper=tuple(sl + rng.uniform(0, 0.3, 3)),
             de_sigma_lower=tuple(sl[::-1]), de_sigma_upper=tuple(sl[::-1] + 0.1),
@@ -99,6 +101,28 @@ def test_fast_equals_reference_per_member_holds():
     ref = BatchController(cfgs, engine='reference')
     for k, (fo, ro) in drive([fast, ref], 300, rng, hold_prob=0.2):
         assert_outputs_equal(fo, ro, k)
+
+
+def test_fast_saturated_pd_has_no_integral_state():
+    """ki = 0 (a PD) with back-calculation, through saturation: the compiled engine keeps
+    the integral exactly 0, equals antiwindup 'none' bit for bit and equals the reference."""
+    pd = ControllerConfig(controller_type='pid', kp=17.5, kd=0.169, ka=1.0, ki=0.0,
+                          u_min=-1.0, u_max=1.0)
+    cfgs = [pd, pd.replace(antiwindup_strategy='none'), pd.replace(ki=5.0)]
+    fast = BatchController(cfgs, engine='fast')
+    ref = BatchController(cfgs, engine='reference')
+    n_sat = 0
+    for k in range(600):
+        y = 0.1 * (1.0 - np.exp(-k * DT / 0.15))
+        fo = fast.step(k * DT, 0.1, y, P0, P0)
+        ro = ref.step(k * DT, 0.1, y, P0, P0)
+        assert_outputs_equal(fo, ro, k)
+        assert fast.integral[0] == 0.0 and fast.integral[1] == 0.0, k
+        assert fo.command[0] == fo.command[1] and fo.cmd_unsat[0] == fo.cmd_unsat[1], k
+        n_sat += int(fo.saturated[0])
+    assert n_sat > 50 and not fo.saturated[0]
+    assert fast.integral[2] != 0.0  # ki > 0 has an integral state
+    np.testing.assert_allclose(fast.integral, ref.integral, rtol=RTOL, atol=1e-300)
 
 
 def test_fast_hold_returns_last_output_unchanged():
