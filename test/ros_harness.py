@@ -7,6 +7,7 @@ import fcntl
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
@@ -45,6 +46,20 @@ def isolated_domain(first: int = 11, last: int = 100) -> Iterator[int]:
             handle.close()
         return
     raise RuntimeError(f'no free ROS domain in {first}..{last} (lock files in {lock_dir})')
+
+
+@contextlib.contextmanager
+def busy_loops(n: int) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """Run ``n`` busy-loop processes (a loaded machine) while inside; each dies with us."""
+    procs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                              preexec_fn=die_with_parent) for _ in range(max(0, n))]
+    try:
+        yield procs
+    finally:
+        for proc in procs:
+            proc.kill()
+        for proc in procs:
+            proc.wait()
 
 
 def executable(package: str, name: str) -> Path:

@@ -24,11 +24,16 @@ TOL = {'rise_time_s': 1e-3, 'settling_time_s': 2e-3, 'overshoot_pct': 0.05,
        'steady_state_error_m': 1e-5}
 
 
+@pytest.mark.parametrize('load', ['quiet', 'loaded'])
 @pytest.mark.parametrize('gains', [dict(), dict(kp=6.7, kd=0.18, ka=60.0, k_pf=0.025)],
                          ids=['defaults', 'pressure-feedback'])
-def test_ros_step_matches_core_loop(spawn, tmp_path, gains) -> None:
-    """A 0.1 m step over ROS in lockstep meets the core loop's figures within TOL."""
+def test_ros_step_matches_core_loop(spawn, tmp_path, request, gains, load) -> None:
+    """A 0.1 m step over ROS in lockstep meets the core loop's figures within TOL, also with
+    every core saturated by busy loops (``loaded``): lockstep waits for each command."""
     import rclpy
+
+    if load == 'loaded':
+        request.getfixturevalue('cpu_load')
 
     spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep',
                                                 '-p', 'lockstep_max_rtf:=1.5'], label='plant')

@@ -204,7 +204,11 @@ def test_plant_restart_resets_controller_filters(spawn, probe) -> None:
     pub = node.create_publisher(PositionSetpoint, 'setpoint', 10)
     probe.wait_until(lambda: pub.get_subscription_count() > 0, 20.0, 'controller')
     pub.publish(PositionSetpoint(position=0.05))
-    probe.wait_until(lambda: diags and stamp_of(diags[-1]) > 500_000_000, 30.0, '0.5 s of sim')
+    # 10 s of sim (lockstep runs faster than real time): the restarted plant free-runs at
+    # real-time pace until the controller has discovered it, which must take less than that
+    # for its clock to be seen going backwards
+    probe.wait_until(lambda: diags and stamp_of(diags[-1]) > 10_000_000_000, 60.0,
+                     '10 s of sim')
     spawn.stop(plant)
     spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep'],
                 label='plant2')

@@ -34,14 +34,19 @@ def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
     node = probe.node
     states: dict[int, np.ndarray] = {}
     pub = node.create_publisher(ValveCommand, 'valve_command', 10)
-    start: list[int] = []  # the script starts 5 steps after the plant has matched us
+    # the script starts 5 steps after the loop is closed: the first state that the plant
+    # reached with our command (until then it free-runs, flagging STATUS_UNCOMMANDED)
+    start: list[int] = []
+    flagged: list[int] = []
 
     def on_state(msg: ActuatorState) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         k = stamp // DT_NS
         states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
                               msg.spool_position])
-        if not start and pub.get_subscription_count() > 0:
+        if msg.status & ActuatorState.STATUS_UNCOMMANDED:
+            flagged.append(k)
+        elif not start and pub.get_subscription_count() > 0:
             start.append(k + 5)
         cmd = ValveCommand(voltage=script(k, start[0]) if start else 0.0)
         cmd.header = msg.header
@@ -58,6 +63,7 @@ def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
     expected = {0: stepper.state}
     for k in range(1, n_steps + 1):
         expected[k] = stepper.step(script(k - 1, k0))
+    assert not [k for k in flagged if k >= k0], 'lockstep advanced without our command'
     for k in range(k0, n_steps + 1):
         assert k in states, f'state {k} missing'
         np.testing.assert_allclose(states[k], expected[k], rtol=1e-12, atol=1e-12,

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>pneu_msgs</exec_depend>
+  <exec_depend>pneu_util</exec_depend>
   <exec_depend>pneu_plant_sim</exec_depend>
   <exec_depend>it2flc_controller</exec_depend>
   <exec_depend>std_msgs</exec_depend>

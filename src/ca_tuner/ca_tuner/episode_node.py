@@ -35,6 +35,9 @@ from .errors import TunerError
 
 #: a setpoint profile: time since the episode's start [s] -> position [m]
 Profile = Callable[[float], float]
+#: why an episode with a ``STATUS_UNCOMMANDED`` state is invalid
+UNCOMMANDED = ('the plant advanced without the command of its state at t = {t:.6f} s '
+               '(STATUS_UNCOMMANDED: a lockstep timeout, or no controller answered)')
 
 
 def profile_function(profile: SetpointProfile, start_m: float = 0.0) -> Profile:
@@ -78,7 +81,8 @@ class EpisodeResult:
     duration_s: float
     #: False if the episode says nothing about the gains and should be rerun: the controller
     #: did not take a setpoint change within ``setpoint_timeout_s`` (a lost DDS sample, or
-    #: the runner fell behind the lockstep sim and published the change late)
+    #: the runner fell behind the lockstep sim and published the change late), or the plant
+    #: advanced without the command of a state (``STATUS_UNCOMMANDED``: a lockstep timeout)
     valid: bool = True
 
 
@@ -306,6 +310,8 @@ class EpisodeRunner(Node):
         with self._lock:
             self._record('state', msg)
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if msg.status & ActuatorState.STATUS_UNCOMMANDED:
+                self._invalid = UNCOMMANDED.format(t=stamp * 1e-9)
             if self._t0_ns is None:
                 self._t0_ns = stamp
             self._n_states += 1
@@ -418,6 +424,8 @@ class EpisodeRunner(Node):
             self._wbag.write_cdr(topic, serialize_message(msg), stamp)  # type: ignore[union-attr]
             if topic == 'state':
                 self._n_window += 1
+                if msg.status & ActuatorState.STATUS_UNCOMMANDED and self._invalid is None:
+                    self._invalid = UNCOMMANDED.format(t=stamp * 1e-9)
                 if self._last_seq is not None and msg.sequence != self._last_seq + 1:
                     self._lost += 1
                 self._last_seq = msg.sequence
@@ -485,7 +493,9 @@ class EpisodeRunner(Node):
             message, completed, valid = self._wait_episode(lambda: not self._seen_end,
                                                            wall_timeout_s)
             time.sleep(0.05)  # the command and diagnostics of the last state
-            if completed and self._taken_ns != self._step_ns:
+            if completed and self._invalid:
+                valid, message = False, f'invalid: {self._invalid}'
+            elif completed and self._taken_ns != self._step_ns:
                 valid = False
                 message = (f'invalid: the controller took the step at t_ns={self._taken_ns}, '
                            f'not at the scheduled {self._step_ns}')

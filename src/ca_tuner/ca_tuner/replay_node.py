@@ -27,11 +27,12 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
 from pneu_msgs.msg import ActuatorState, PositionSetpoint
+from pneu_util import init
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -111,21 +112,24 @@ class ReplayNode(Node):
                 if self.clock is not None:
                     self.clock.set_rate(self.rate, time.monotonic_ns())
 
-    def wait_for_subscribers(self, executor: SingleThreadedExecutor, timeout_s: float
-                             ) -> list[str]:
-        """Spin until every topic has a subscriber or ``timeout_s`` passed; returns the rest."""
+    def wait_for_subscribers(self, executor: SingleThreadedExecutor, timeout_s: float,
+                             stop: Callable[[], bool] = lambda: False) -> list[str]:
+        """Spin until every topic has a subscriber, ``timeout_s`` passed or ``stop()``;
+        returns the topics still without one."""
         deadline = time.monotonic() + timeout_s
         while True:
             missing = [p.topic_name for p in self.pubs.values() if p.get_subscription_count() == 0]
-            if not missing or time.monotonic() >= deadline or not rclpy.ok():
+            if not missing or time.monotonic() >= deadline or not rclpy.ok() or stop():
                 return missing
             executor.spin_once(timeout_sec=0.02)
 
-    def run(self, executor: SingleThreadedExecutor) -> None:
-        """Publish the plan (forever with ``loop``), serving parameter requests meanwhile."""
+    def run(self, executor: SingleThreadedExecutor, stop: Callable[[], bool] = lambda: False
+            ) -> None:
+        """Publish the plan (forever with ``loop``), serving parameter requests meanwhile,
+        until done or ``stop()``."""
         self.clock = ReplayClock(self.rate, time.monotonic_ns())
         k, last_spin = 0, time.monotonic_ns()
-        while rclpy.ok():
+        while rclpy.ok() and not stop():
             if k == len(self.plan):
                 self.passes += 1
                 if not self.loop:
@@ -148,7 +152,7 @@ class ReplayNode(Node):
                 if now - last_spin > SPIN_EVERY_NS:
                     executor.spin_once(timeout_sec=0.0)
                     last_spin = time.monotonic_ns()
-        if 'setpoint' in self.pubs:  # reliable: let the last setpoints reach their readers
+        if 'setpoint' in self.pubs and not stop():  # reliable: let the last ones arrive
             self.pubs['setpoint'].wait_for_all_acked(Duration(seconds=2.0))
 
 
@@ -221,8 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {args.bag}: {' '.join(str(err).split())}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        return 130
-    rclpy.init(args=full)
+        return 0
+    stop = init(full)  # Ctrl-C/SIGTERM: the replay stops between two messages, exit code 0
     node = None
     code = 0
     start = time.monotonic()
@@ -231,12 +235,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                           keep_stamps=args.keep_stamps)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        missing = node.wait_for_subscribers(executor, args.wait_subscribers)
+        missing = node.wait_for_subscribers(executor, args.wait_subscribers,
+                                            stop=lambda: stop.requested)
         if missing and args.wait_subscribers > 0:
             node.get_logger().warning(
                 f'no subscriber on {missing} after {args.wait_subscribers} s: replaying anyway')
         start = time.monotonic()
-        node.run(executor)
+        node.run(executor, stop=lambda: stop.requested)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterException as err:  # e.g. -p rate:=0
@@ -252,6 +257,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'{node.passes} full pass(es))', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return code
 
 

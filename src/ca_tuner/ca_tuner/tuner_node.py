@@ -14,7 +14,8 @@ rest), a step of ``step_m`` after ``hold_s``, ``episode_s`` more recorded to
 
 Restarted with the same ``output_dir`` it resumes from ``checkpoint.json`` (the other settings
 must describe the same run). Exit codes: 0 done, 1 tuning failed (axis not answering, bag or
-checkpoint trouble), 2 bad parameters, 130 interrupted (resumable).
+checkpoint trouble), 2 bad parameters; Ctrl-C or SIGTERM stops it with exit code 0 (the run
+resumes from its checkpoint).
 
 Several axes in lockstep each publish their own sim clock: start each pair with
 ``-r /clock:=<ns>/clock`` so the controllers do not see each other's time; the tuner itself
@@ -26,6 +27,7 @@ from __future__ import annotations
 import array
 import math
 import shutil
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -37,6 +39,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializ
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from pneu_util import init
 
 from it2flc_controller.controller import ControllerConfig
 
@@ -269,14 +272,18 @@ def candidate_values(names: tuple[str, ...], params: dict[str, Any]) -> list[flo
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run ca_tuner tuner``."""
-    rclpy.init(args=argv)
+    # our signal handlers: Ctrl-C/SIGTERM unwind the main thread while the context is still
+    # valid, so the episode runners stop in order (pneu_util.lifecycle)
+    stop = init(argv, interrupt=True)
     node = None
     code = 1
     try:
         node = TunerNode()
         code = node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = 0
+        print('tuner: interrupted; start it again with the same output_dir to resume',
+              file=sys.stderr, flush=True)
     except InvalidParameterTypeException as err:  # e.g. alpha:=1 for a double
         code = 2
         print(f'tuner: error: {err}', flush=True)
@@ -284,10 +291,13 @@ def main(argv: list[str] | None = None) -> int:
         code = 1 if node is not None and node.runners else 2
         print(f'tuner: error: {err}', flush=True)
     finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                node.close()
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+            stop.restore()
     return code
 
 

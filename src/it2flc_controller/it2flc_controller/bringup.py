@@ -22,6 +22,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 
 def executable(package: str, name: str) -> str:
@@ -77,40 +78,31 @@ def _ns_args(namespace: str, clock_mode: str) -> list[str]:
 def run_composed(namespace: str, clock_mode: str, params_file: str | None,
                  plant_args: Sequence[str], controller_args: Sequence[str],
                  with_controller: bool, duration_s: float) -> int:
-    """Run plant_sim and controller in this process on one EventsExecutor."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
-
+    """Run plant_sim and controller in this process on one executor; the exit code (0 on
+    Ctrl-C/SIGTERM or after ``duration_s`` [s], 2 on a bad parameter)."""
+    from pneu_plant_sim.errors import PlantError
     from pneu_plant_sim.node import PlantSimNode
+    from pneu_util import run_nodes
 
+    from .errors import FuzzyError
     from .node import ControllerNode
 
     ns = _ns_args(namespace, clock_mode)
-    rclpy.init()
-    nodes = []
-    try:
-        nodes.append(PlantSimNode(cli_args=['--ros-args', *ns, '-p',
-                                            f'clock_mode:={clock_mode}', *plant_args]))
+
+    def make_nodes() -> list[Any]:
+        nodes: list[Any] = [PlantSimNode(cli_args=['--ros-args', *ns, '-p',
+                                                   f'clock_mode:={clock_mode}', *plant_args])]
         if with_controller:
             ctrl = ['--ros-args', *ns, '-p',
                     f"use_sim_time:={'true' if clock_mode == 'lockstep' else 'false'}"]
             if params_file:
                 ctrl += ['--params-file', params_file]
             nodes.append(ControllerNode(cli_args=[*ctrl, *controller_args]))
-        executor = EventsExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        start = time.monotonic()
-        while rclpy.ok() and not (duration_s and time.monotonic() - start >= duration_s):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return nodes
+
+    start = time.monotonic()
+    return run_nodes('sim_axis', make_nodes, (PlantError, FuzzyError),
+                     until=lambda: bool(duration_s) and time.monotonic() - start >= duration_s)
 
 
 def die_with_parent() -> None:
@@ -144,7 +136,9 @@ class Supervisor:
     def dead(self) -> list[tuple[str, int]]:
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
 
-    def stop(self, timeout: float = 5.0) -> None:
+    def stop(self, timeout: float = 5.0) -> list[tuple[str, int]]:
+        """SIGINT every process group, SIGKILL what is left after ``timeout`` [s]; returns
+        ``[(label, exit code), ...]``."""
         for _, p in self.procs:
             if p.poll() is None:
                 try:
@@ -161,6 +155,7 @@ class Supervisor:
                 except ProcessLookupError:
                     pass
                 p.wait()
+        return [(label, p.returncode) for label, p in self.procs]
 
     def __enter__(self) -> Supervisor:
         self.start()
@@ -226,7 +221,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 break
             time.sleep(0.05)
     finally:
-        sup.stop()
+        codes = sup.stop()
+    if code == 0:
+        failed = [(label, rc) for label, rc in codes if rc != 0]
+        for label, rc in failed:
+            print(f'sim_axis: error: {label} ended with exit code {rc} when stopped',
+                  file=sys.stderr)
+        code = 1 if failed else 0
     return code
 
 

@@ -17,15 +17,12 @@ from __future__ import annotations
 
 import bisect
 import math
-import os
 import time
 from typing import Any
 
-import rclpy
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
+from pneu_util import quiet_after_shutdown, run_nodes, stamp_ns
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -67,9 +64,13 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller', **kwargs)
-        defaults = ControllerConfig().to_params()
+        # the gains' defaults depend on the controller type (DEFAULT_GAINS): read it first
+        ctype = self.declare_parameter('controller_type', ControllerConfig.controller_type,
+                                       _descriptor('controller_type', '')).value
+        defaults = ControllerConfig(controller_type=ctype).to_params()
         for name, value in defaults.items():
-            self.declare_parameter(name, value, _descriptor(name, value))
+            if name != 'controller_type':
+                self.declare_parameter(name, value, _descriptor(name, value))
         for name, (value, rng, text) in NODE_PARAMS.items():
             desc = ParameterDescriptor(description=text, floating_point_range=[
                 FloatingPointRange(from_value=rng[0], to_value=rng[1], step=0.0)])
@@ -134,6 +135,7 @@ class ControllerNode(Node):
         self._t_ref_ns = None
 
     # ------------------------------------------------------------------ inputs
+    @quiet_after_shutdown
     def _on_setpoint(self, msg: PositionSetpoint) -> None:
         """Validate a setpoint; it applies from the first state stamped at or after its own
         stamp (so a profile can be sent ahead of time and still act on exact instants), or at
@@ -147,7 +149,7 @@ class ControllerNode(Node):
                                    f'({self.refused_setpoints} refused so far)',
                                    throttle_duration_sec=1.0)
             return
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp)
         last = self._last_stamp_ns
         lead = round(self._node_cfg['max_setpoint_lead_s'] * 1e9)
         self._n_received += 1
@@ -156,11 +158,11 @@ class ControllerNode(Node):
             return
         bisect.insort(self._pending, (stamp, self._n_received, float(msg.position)))
 
-    def _apply_due_setpoints(self, stamp_ns: int) -> None:
-        while self._pending and self._pending[0][0] <= stamp_ns:
+    def _apply_due_setpoints(self, t_ns: int) -> None:
+        while self._pending and self._pending[0][0] <= t_ns:
             self._setpoint = self._pending.pop(0)[2]
 
-    def _state_problem(self, msg: ActuatorState, stamp_ns: int) -> int:
+    def _state_problem(self, msg: ActuatorState, t_ns: int) -> int:
         values = (msg.position, msg.velocity, msg.pressure_1, msg.pressure_2)
         cfg = self._node_cfg
         if (not all(math.isfinite(v) for v in values)
@@ -170,42 +172,43 @@ class ControllerNode(Node):
             return S.SAFE_NONFINITE_STATE
         if self._setpoint is None:
             return S.SAFE_NONFINITE_SETPOINT if self.refused_setpoints else S.SAFE_NO_SETPOINT
-        age = (self.get_clock().now().nanoseconds - stamp_ns) * 1e-9
+        age = (self.get_clock().now().nanoseconds - t_ns) * 1e-9
         # too old, or stamped from the future by more than the same margin (a wrong clock):
         # either way the state cannot be placed in time
         if abs(age) > cfg['stale_timeout_s']:
             return S.SAFE_STALE_STATE
         return S.SAFE_NONE
 
+    @quiet_after_shutdown
     def _on_state(self, msg: ActuatorState) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        t_ns = stamp_ns(msg.header.stamp)
         self._last_state_ns = self.get_clock().now().nanoseconds
         self._stalled = False
-        self._apply_due_setpoints(stamp_ns)
-        reason = self._state_problem(msg, stamp_ns)
+        self._apply_due_setpoints(t_ns)
+        reason = self._state_problem(msg, t_ns)
         note = S.SAFE_NONE
         if msg.status & ActuatorState.STATUS_RESET:
             self._reset_core()
             note = S.SAFE_PLANT_RESET
             self.get_logger().info('state flagged STATUS_RESET (plant reset): filters reset')
         elif reason == S.SAFE_NONE and self._last_stamp_ns is not None \
-                and stamp_ns < self._last_stamp_ns:
+                and t_ns < self._last_stamp_ns:
             self._reset_core()
             note = S.SAFE_CLOCK_JUMP
             self.get_logger().warn(
                 f'state stamp went backwards ({self._last_stamp_ns * 1e-9:.6f} s -> '
-                f'{stamp_ns * 1e-9:.6f} s: plant restarted or clock reset): filters reset',
+                f'{t_ns * 1e-9:.6f} s: plant restarted or clock reset): filters reset',
                 throttle_duration_sec=1.0)
         if reason != S.SAFE_NONE:
             self._publish_safe(msg.header, reason, msg.position)
             return
-        self._last_stamp_ns = stamp_ns
+        self._last_stamp_ns = t_ns
         assert self._setpoint is not None
         if self._t_ref_ns is None:
-            self._t_ref_ns = stamp_ns
+            self._t_ref_ns = t_ns
         # time since the last reset: the same sequence of stamps gives bit-identical steps,
         # whatever the absolute time (seconds since 1970 would round each dt differently)
-        out = self._core.step((stamp_ns - self._t_ref_ns) * 1e-9, self._setpoint, msg.position,
+        out = self._core.step((t_ns - self._t_ref_ns) * 1e-9, self._setpoint, msg.position,
                               msg.pressure_1, msg.pressure_2)
         if not math.isfinite(out.command):
             self._reset_core()
@@ -229,7 +232,8 @@ class ControllerNode(Node):
             S.SAFE_STALE_STATE: 'state older (or newer) than the stale timeout',
             S.SAFE_NONFINITE_STATE: 'state with NaN/inf or absurd values',
             S.SAFE_NONFINITE_OUTPUT: 'controller computed a non-finite command',
-            S.SAFE_NONFINITE_SETPOINT: 'only refused setpoints received so far'}
+            S.SAFE_NONFINITE_SETPOINT: 'only refused setpoints received so far',
+            S.SAFE_SHUTDOWN: 'the node is shutting down'}
 
     def _publish_safe(self, header: Any, reason: int, position: float = math.nan) -> None:
         """Command 0 V (closed valve) and say why."""
@@ -254,6 +258,7 @@ class ControllerNode(Node):
         d.refused_setpoints = self.refused_setpoints
         self._diag_pub.publish(d)
 
+    @quiet_after_shutdown
     def _on_stale_timer(self) -> None:
         now = self.get_clock().now()
         if (now.nanoseconds - self._last_state_ns) * 1e-9 > self._node_cfg['stale_timeout_s']:
@@ -263,31 +268,17 @@ class ControllerNode(Node):
             self._publish_safe(type(self._cmd.header)(stamp=now.to_msg()),
                                S.SAFE_STALE_STATE)
 
+    def on_shutdown(self) -> None:
+        """On the way out: a last 0 V command (the closed valve), with the reason."""
+        self._publish_safe(type(self._cmd.header)(stamp=self.get_clock().now().to_msg()),
+                           S.SAFE_SHUTDOWN)
 
-def main(args: list[str] | None = None) -> None:
-    """Entry point of ``ros2 run it2flc_controller controller``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        # EventsExecutor halves the per-message overhead of rclpy here; PNEU_EXECUTOR=single
-        # falls back to the standard one. spin_once in a loop: spin() of the experimental
-        # executor was seen to hang on this build.
-        single = os.environ.get('PNEU_EXECUTOR') == 'single'
-        executor = SingleThreadedExecutor() if single else EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except FuzzyError as err:
-        print(f'controller: error: {err}', flush=True)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run it2flc_controller controller``: exit code 0 on
+    Ctrl-C/SIGTERM, 2 on a bad parameter (see :mod:`pneu_util.lifecycle`)."""
+    return run_nodes('controller', lambda: [ControllerNode()], (FuzzyError,), args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -22,3 +22,4 @@ uint8 SAFE_NONFINITE_SETPOINT = 4 # only refused (NaN/inf/absurd) setpoints rece
 uint8 SAFE_NONFINITE_OUTPUT = 5  # controller computed a non-finite command
 uint8 SAFE_CLOCK_JUMP = 6        # note, not 0 V: state stamp went backwards, filters reset, command computed from the reset state
 uint8 SAFE_PLANT_RESET = 7       # note, not 0 V: the state carried STATUS_RESET, filters reset, command computed from the reset state
+uint8 SAFE_SHUTDOWN = 8          # the node is shutting down (Ctrl-C, SIGTERM): its last command is 0 V

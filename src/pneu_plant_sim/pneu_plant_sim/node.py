@@ -7,9 +7,15 @@ Publishes ``state`` (pneu_msgs/ActuatorState) and takes ``valve_command``
   last valid command and publishes the new state stamped with the node's clock.
 * ``lockstep``: the node is the clock source. It publishes ``/clock`` and the state at t_k,
   waits for the command computed from that state (matched by stamp), applies it over
-  [t_k, t_k + dt) and goes on; if no command comes within ``lockstep_timeout_s`` (wall) it
-  advances with the last command, so the sim never hangs. Runs as fast as the controller
-  answers, deterministically.
+  [t_k, t_k + dt) and goes on: as fast as the controller answers, deterministically, however
+  busy the machine. The loop counts as closed from the first command that answers the current
+  state. Until then, and whenever nobody publishes on ``valve_command`` any more, the sim runs
+  at real-time pace with the last command (the watchdog closes the valve), so it never hangs.
+  A connected commander that does not answer within ``lockstep_timeout_s`` (wall) is a fault:
+  counted, logged, and the sim falls back to real-time pace until a command answers the current
+  state again. Every state reached without its command carries ``STATUS_UNCOMMANDED``; an
+  episode that contains one is not deterministic and is reported invalid
+  (:mod:`ca_tuner.episode_node`).
 
 Watchdog (the driver contract, see README): no valid command for ``watchdog_s`` of the sim's
 clock closes the valve (0 V); a NaN/inf or out-of-range command is refused and closes the
@@ -19,22 +25,18 @@ valve at once. Both are reported in ``state.status`` and a throttled warning.
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
-from builtin_interfaces.msg import Time
 from pneu_msgs.msg import ActuatorState, ValveCommand
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
+from pneu_util import quiet_after_shutdown, run_nodes, stamp_msg, stamp_ns
 from std_srvs.srv import Trigger
 
 from .errors import PlantError
@@ -46,8 +48,10 @@ from .params import _UNITS, FIELD_NAMES, PARAM_RANGES, PlantParams
 NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
     'rate_hz': (1000.0, (1.0, 20000.0), 'control / publish rate [Hz]'),
     'clock_mode': ('realtime', None, "'realtime' (wall timer) or 'lockstep' (publishes /clock)"),
-    'lockstep_timeout_s': (0.05, (1e-4, 10.0),
-                           'lockstep: wall time to wait for a command before advancing [s]'),
+    'lockstep_timeout_s': (2.0, (1e-3, 60.0),
+                           'lockstep: wall time to wait for the command of a state while a '
+                           'commander is connected; past it the sim advances without it (a '
+                           'fault: STATUS_UNCOMMANDED, counted, logged) [s]'),
     'watchdog_s': (0.02, (1e-4, 10.0), 'no valid command for this sim time closes the valve [s]'),
     'initial_position': (0.0, (-0.25, 0.25), 'initial and reset position from mid-stroke [m]'),
     'disturbance_time_s': (0.0, (0.0, 1e6), 'disturbance step time, sim clock since start [s]'),
@@ -68,6 +72,10 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
 }
 SENSOR_FIELDS = tuple(SensorModel.__dataclass_fields__)
 CLOCK_MODES = ('realtime', 'lockstep')
+#: lockstep: wall period of the timer that times out a silent commander and free-runs [s]
+LOCKSTEP_TICK_S = 0.005
+#: lockstep free run: at most this many steps per timer tick, then the pace is re-anchored
+FREE_RUN_BURST = 20
 
 
 def _descriptor(description: str, rng: tuple[float, float] | None, integer: bool = False
@@ -77,10 +85,6 @@ def _descriptor(description: str, rng: tuple[float, float] | None, integer: bool
         desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
                                                         to_value=float(rng[1]), step=0.0)]
     return desc
-
-
-def _stamp(t_ns: int) -> Time:
-    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
 class PlantSimNode(Node):
@@ -103,8 +107,8 @@ class PlantSimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._state_pub = self.create_publisher(ActuatorState, 'state', 10)
-        self.create_subscription(ValveCommand, 'valve_command', self._on_command,
-                                 qos_profile_sensor_data)
+        self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
+                                                 self._on_command, qos_profile_sensor_data)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._msg = ActuatorState()
         self._sequence = 0
@@ -114,8 +118,7 @@ class PlantSimNode(Node):
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
             self._clock_msg = ClockMsg()
             steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self.create_timer(min(self._cfg['lockstep_timeout_s'] / 2, 0.01),
-                              self._on_lockstep_timer, clock=steady)
+            self.create_timer(LOCKSTEP_TICK_S, self._on_lockstep_timer, clock=steady)
             self._publish()
         else:
             self._clock_pub = None
@@ -174,7 +177,10 @@ class PlantSimNode(Node):
             self._last_valid_ns = 0
             self._refused = False
             self._watchdog = False
-            self._wait_start = time.monotonic()
+            self._wait_start = self._free_due = time.monotonic()
+            self._locked = False
+            self._uncommanded = False
+            self.lockstep_timeouts = 0
             self._rng = np.random.default_rng(int(cfg['noise_seed']))
             self.watchdog_events = 0
             self.refused_commands = 0
@@ -191,6 +197,7 @@ class PlantSimNode(Node):
             self._report_start_ns = self.get_clock().now().nanoseconds
 
     # ------------------------------------------------------------------ commands
+    @quiet_after_shutdown
     def _on_command(self, msg: ValveCommand) -> None:
         u = msg.voltage
         u_max = self._cfg['params'].u_max
@@ -204,9 +211,13 @@ class PlantSimNode(Node):
             self._refused = False
             self._u = u
             self._last_valid_ns = self._clock_ns()
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp = stamp_ns(msg.header.stamp)
         if self._clock_pub is not None:
             if stamp == self._t_ns:
+                if not self._locked:
+                    self._locked = True
+                    self.get_logger().info('lockstep: a command answered the current state: '
+                                           'the loop is closed, each step waits for its command')
                 self._advance()
         elif self._report_ns:
             self._lat_ns.append(self.get_clock().now().nanoseconds - stamp)
@@ -231,7 +242,7 @@ class PlantSimNode(Node):
     # ------------------------------------------------------------------ stepping
     def _advance(self) -> None:
         rtf = self._cfg['lockstep_max_rtf']
-        if self._clock_pub is not None and rtf > 0.0:
+        if self._clock_pub is not None and self._locked and rtf > 0.0:
             # pace: sim time may lead wall time by the factor rtf (measured from the last
             # re-anchoring, so that a pause does not make the sim race afterwards)
             now = time.monotonic()
@@ -252,7 +263,7 @@ class PlantSimNode(Node):
             s = self._cfg['sensor'].apply(s, self._rng)
         m = self._msg
         if self._clock_pub is not None:
-            stamp = _stamp(self._t_ns)
+            stamp = stamp_msg(self._t_ns)
             if self._t_ns >= self._next_clock_ns:
                 self._clock_msg.clock = stamp
                 self._clock_pub.publish(self._clock_msg)
@@ -271,13 +282,17 @@ class PlantSimNode(Node):
         if self._reset_pending:
             status |= ActuatorState.STATUS_RESET
             self._reset_pending = False
+        if self._uncommanded:
+            status |= ActuatorState.STATUS_UNCOMMANDED
+            self._uncommanded = False
         m.status = status
         self._sequence += 1
         m.sequence = self._sequence
         self._state_pub.publish(m)
-        self._last_stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        self._last_stamp_ns = stamp_ns(stamp)
         self._wait_start = time.monotonic()
 
+    @quiet_after_shutdown
     def _on_realtime_timer(self) -> None:
         self._advance()
         if self._report_ns:
@@ -302,9 +317,45 @@ class PlantSimNode(Node):
         self._ticks = self._answered = 0
         self._report_start_ns = now_ns
 
+    @quiet_after_shutdown
     def _on_lockstep_timer(self) -> None:
-        if time.monotonic() - self._wait_start >= self._cfg['lockstep_timeout_s']:
+        """Lockstep: time out a silent commander; while the loop is open, free-run."""
+        now = time.monotonic()
+        if self._locked:
+            timeout = self._cfg['lockstep_timeout_s']
+            if self._cmd_sub.get_publisher_count() == 0:
+                self._open_loop(now, 'nobody publishes valve_command any more')
+            elif now - self._wait_start >= timeout:
+                self.lockstep_timeouts += 1
+                self.get_logger().error(
+                    f'lockstep: no command for the state at t = {self._t_ns * 1e-9:.6f} s '
+                    f'within lockstep_timeout_s = {timeout} s (timeout '
+                    f'{self.lockstep_timeouts}): advancing without it, states flagged '
+                    'STATUS_UNCOMMANDED', throttle_duration_sec=1.0)
+                self._open_loop(now, 'the commander is silent')
+            else:
+                return
+        # open loop: real-time pace with the last command; each state so reached is flagged
+        steps = 0
+        while now >= self._free_due and steps < FREE_RUN_BURST:
+            self._uncommanded = True
             self._advance()
+            self._free_due += self._dt
+            steps += 1
+        if now - self._free_due > FREE_RUN_BURST * self._dt:
+            self._free_due = now  # fell behind (a busy machine): do not race to catch up
+
+    def _open_loop(self, now: float, why: str) -> None:
+        self._locked = False
+        self._free_due = now
+        self.get_logger().warn(f'lockstep: {why}: running at real-time pace (valve closed by '
+                               'the watchdog) until a command answers the current state')
+
+    def on_shutdown(self) -> None:
+        """On the way out: leave the valve closed (0 V) and advance no more (the driver
+        contract: a real driver commands its valve to 0 V here)."""
+        self._u = 0.0
+        self.get_logger().info('shutting down: valve closed (0 V)')
 
     # ------------------------------------------------------------------ reset service
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
@@ -333,33 +384,14 @@ class PlantSimNode(Node):
         return response
 
 
-def main(args: list[str] | None = None) -> None:
-    """Entry point of ``ros2 run pneu_plant_sim plant_sim``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantSimNode()
-        # EventsExecutor halves the per-message overhead of rclpy here; PNEU_EXECUTOR=single
-        # falls back to the standard one. spin_once in a loop: spin() of the experimental
-        # executor was seen to hang on this build.
-        single = os.environ.get('PNEU_EXECUTOR') == 'single'
-        executor = SingleThreadedExecutor() if single else EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PlantError as err:
-        print(f'plant_sim: error: {err}', flush=True)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run pneu_plant_sim plant_sim``: exit code 0 on Ctrl-C/SIGTERM,
+    2 on a bad parameter (see :mod:`pneu_util.lifecycle`)."""
+    return run_nodes('plant_sim', lambda: [PlantSimNode()], (PlantError,), args)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())
 
 
 __all__ = ['PlantSimNode', 'main']
