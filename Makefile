@@ -1,5 +1,5 @@
 # pneu-servo: every target does its own set-up (scripts/setup.sh is idempotent and fast when warm).
-.PHONY: setup test test-unit test-system demo bench clean
+.PHONY: setup test test-unit test-system test-stress demo bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -12,6 +12,10 @@ test-unit: setup
 
 test-system: setup
 	@bash scripts/run.sh pytest-system
+
+# the whole suite 3 times in a row, one busy-loop process per core beside it (about 15 min)
+test-stress: setup
+	@bash scripts/run.sh pytest-stress $(ARGS)
 
 demo: setup
 	@bash scripts/run.sh demo $(ARGS)

@@ -20,22 +20,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_harness import isolated_domain  # noqa: E402
 
 
-def pytest_addoption(parser: pytest.Parser) -> None:
-    parser.addoption('--cpu-load', type=int, default=0, metavar='N',
-                     help='run N busy-loop processes beside the whole test session (a busy '
-                          'machine: make test-stress uses one per core)')
-
-
-@pytest.fixture(scope='session', autouse=True)
-def session_cpu_load(request: pytest.FixtureRequest) -> Iterator[int]:
-    """``--cpu-load N``: N busy loops for the whole session (0: none)."""
-    from ros_harness import busy_loops
-
-    n = int(request.config.getoption('--cpu-load'))
-    with busy_loops(n):
-        yield n
-
-
 @pytest.fixture
 def cpu_load() -> Iterator[int]:
     """Saturate every core (one busy-loop process per core) while the test runs."""

@@ -109,8 +109,13 @@ def spin(executor: Executor, stop: ShutdownSignals,
         executor.spin_once(timeout_sec=period_s)
 
 
-def shutdown_nodes(nodes: Iterable[Node]) -> None:
-    """Give each node its ``on_shutdown()`` (axis safe), then destroy it; context stays up."""
+def shutdown_nodes(nodes: Iterable[Node], executor: Executor | None = None) -> None:
+    """Give each node its ``on_shutdown()`` (axis safe), shut ``executor`` down, then destroy
+    the nodes; the context stays up.
+
+    The executor is shut down explicitly: left to the interpreter's exit, the experimental
+    EventsExecutor was seen to keep the process alive for seconds after ``main`` returned.
+    """
     nodes = list(nodes)
     for node in nodes:
         hook = getattr(node, 'on_shutdown', None)
@@ -119,6 +124,8 @@ def shutdown_nodes(nodes: Iterable[Node]) -> None:
                 hook()
             except Exception as err:  # noqa: BLE001 - a failed goodbye must not hide the exit
                 print(f'{node.get_name()}: on_shutdown failed: {err}', file=sys.stderr)
+    if executor is not None:
+        executor.shutdown(timeout_sec=1.0)
     for node in nodes:
         node.destroy_node()
 
@@ -135,6 +142,7 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
     """
     stop = init(args)
     nodes: list[Node] = []
+    executor: Executor | None = None
     code = 0
     try:
         nodes = make_nodes()
@@ -149,7 +157,7 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
         code = 2
     finally:
         try:
-            shutdown_nodes(nodes)
+            shutdown_nodes(nodes, executor)
         finally:
             rclpy.try_shutdown()
             stop.restore()
