@@ -19,6 +19,10 @@ from it2flc_controller.controller import ControllerConfig
 from pneu_plant_sim.params import PlantParams
 
 HOLD_S, STEP_M, RUN_S = 0.1, 0.1, 0.8
+#: episodes tried until one is valid: on a loaded machine this recorder can lose states or
+#: publish the step's schedule late; such an episode is reported invalid (and the tuner reruns
+#: it); a valid one must match the core loop
+ATTEMPTS = 3
 #: |ROS - core| allowed: the same loop, up to the rounding of the time arithmetic
 TOL = {'rise_time_s': 1e-3, 'settling_time_s': 2e-3, 'overshoot_pct': 0.05,
        'steady_state_error_m': 1e-5}
@@ -45,8 +49,12 @@ def test_ros_step_matches_core_loop(spawn, tmp_path, request, gains, load) -> No
     runner = EpisodeRunner('', use_sim_time=True)
     try:
         runner.wait_for_axis(30.0)
-        runner.confirm_setpoint(0.0)
-        res = runner.run_reset_step(0.0, STEP_M, HOLD_S, RUN_S - HOLD_S, tmp_path / 'bag')
+        for attempt in range(ATTEMPTS):  # an invalid episode is run again, as the tuner does
+            runner.confirm_setpoint(0.0)
+            res = runner.run_reset_step(0.0, STEP_M, HOLD_S, RUN_S - HOLD_S,
+                                        tmp_path / f'bag{attempt}')
+            if res.valid:
+                break
     finally:
         runner.close()
         rclpy.try_shutdown()

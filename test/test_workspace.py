@@ -16,8 +16,9 @@ from ament_index_python.packages import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ['pneu_msgs', 'pneu_plant_sim', 'it2flc_controller', 'ca_tuner']
-PYTHON_PACKAGES = PACKAGES[1:]
+#: pneu_util is ROS plumbing (signal-safe lifecycle, stamps) without executables of its own
+PACKAGES = ['pneu_msgs', 'pneu_util', 'pneu_plant_sim', 'it2flc_controller', 'ca_tuner']
+PYTHON_PACKAGES = PACKAGES[2:]
 
 
 def declared_scripts(package: str) -> dict[str, str]:
@@ -68,10 +69,10 @@ def test_issue_executable_names_kept() -> None:
 
 @pytest.mark.parametrize('package', PYTHON_PACKAGES)
 def test_package_xml_lists_real_dependencies(package: str) -> None:
-    """package.xml names rclpy and pneu_msgs, which the nodes import."""
+    """package.xml names rclpy, pneu_msgs and pneu_util, which the nodes import."""
     root = ElementTree.parse(ROOT / 'src' / package / 'package.xml').getroot()
     deps = {e.text for e in root if e.tag.endswith('depend')}
-    assert {'rclpy', 'pneu_msgs'} <= deps
+    assert {'rclpy', 'pneu_msgs', 'pneu_util'} <= deps
 
 
 @pytest.mark.parametrize('package', PYTHON_PACKAGES)
