@@ -20,6 +20,7 @@ from typing import Any
 
 import rclpy
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
+from pneu_util import stamp_ns
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -280,7 +281,7 @@ class EpisodeRunner(Node):
     def _record(self, topic: str, msg: Any) -> None:
         # log time = the message's source stamp: exact in lockstep, where /clock is coarse
         with self._lock:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_ns(msg.header.stamp)
             if self._bag is not None:
                 self._bag.write_cdr(topic, serialize_message(msg), stamp)
             if self._wbag is not None:
@@ -290,7 +291,7 @@ class EpisodeRunner(Node):
         self._diag_setpoint = float(msg.setpoint)
         if (self._profile is not None and self._taken_t is None and self._t0_ns is not None
                 and self._diag_setpoint == self._last_r):
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_ns(msg.header.stamp)
             self._taken_t = (stamp - self._t0_ns) * 1e-9
         self._record('controller_state', msg)
         if self._bag is not None and self._profile is not None:
@@ -309,7 +310,7 @@ class EpisodeRunner(Node):
             return
         with self._lock:
             self._record('state', msg)
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_ns(msg.header.stamp)
             if msg.status & ActuatorState.STATUS_UNCOMMANDED:
                 self._invalid = UNCOMMANDED.format(t=stamp * 1e-9)
             if self._t0_ns is None:
