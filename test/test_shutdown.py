@@ -24,12 +24,10 @@ from rclpy.serialization import serialize_message
 
 from ca_tuner.bag import BagWriter
 
-#: signal -> process gone [s]. ros2 launch escalates to SIGTERM after its sigterm_timeout of
-#: 5 s: an exit within that is clean for launch. On a quiet machine the exits measured here
-#: took 0.16-0.5 s; on a heavily loaded one up to 3 s, the time Fast DDS's shared-memory
-#: transport takes to tear down after the program itself has finished (its Python-level
-#: shutdown, valve closed included, took under 0.2 s in every run measured)
-EXIT_BOUND_S = 5.0
+#: signal -> process gone [s], the bound the suite promises. Before the programs ended with
+#: pneu_util.early.exit_now, the interpreter's teardown of numpy/numba/scipy after main had
+#: returned took up to 3 s here on a loaded machine (main itself returned within 0.2 s)
+EXIT_BOUND_S = 2.0
 #: signals per case: 10 SIGINT and 2 SIGTERM
 SIGNALS = [signal.SIGINT] * 10 + [signal.SIGTERM] * 2
 TOPIC_TYPES = {'state': ActuatorState, 'controller_state': ControllerState,
@@ -175,3 +173,61 @@ def test_signal_ends_cleanly_while_messages_flow(spawn, probe, tmp_path, name) -
     assert not bad, (f'{name}: {len(bad)} of {len(outcomes)} unclean '
                      f'({n_int} SIGINT, {n_term} SIGTERM): {bad}')
     assert n_int == 10 and n_term == 2
+
+
+def _handles(pid: int, sig: signal.Signals) -> bool:
+    """True once process ``pid`` catches ``sig`` (its SigCgt mask in /proc)."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except FileNotFoundError:
+        return False
+    mask = int(next(line.split()[1] for line in status.splitlines()
+                    if line.startswith('SigCgt:')), 16)
+    return bool(mask >> (sig - 1) & 1)
+
+
+#: SIGINT this long [s] after the program has its first handlers (pneu_util.early): 0 lands
+#: inside the heavy imports, the longer ones in the node set-up or once it runs
+STARTUP_DELAYS_S = [0.0, 0.0, 0.1, 0.3, 0.6, 1.0, 2.0]
+STARTUP_CASES: dict[str, Callable[[str, Path], tuple[str, str, list[str]]]] = {
+    'plant_sim': lambda ns, tmp: plant(ns, 'lockstep'),
+    'controller': lambda ns, tmp: controller(ns, 'realtime'),
+    'sim_axis': lambda ns, tmp: sim_axis(ns, 'realtime', False),
+    'sim_axis-composed': lambda ns, tmp: sim_axis(ns, 'lockstep', True),
+    'tuner': _tuner,
+    'replay_bag': CASES['replay_bag'].target,
+}
+
+
+@pytest.mark.parametrize('name', sorted(STARTUP_CASES))
+def test_signal_during_startup_ends_cleanly(spawn, tmp_path, name) -> None:
+    """SIGINT while the program imports and builds its nodes: exit 0, no traceback.
+
+    Python itself turns a SIGINT into a KeyboardInterrupt from its first instructions on; the
+    executables replace that handler with a recording one before their heavy imports, which
+    the test sees as SIGTERM becoming caught (Python alone does not catch SIGTERM). The signal
+    is sent from then on; the short window before it (the interpreter and the console-script
+    wrapper, about 0.1 s) is outside what a program can change.
+    """
+    outcomes = []
+    for i, delay in enumerate(STARTUP_DELAYS_S):
+        pkg, exe, args = STARTUP_CASES[name](f'/su{i}', tmp_path)
+        proc = spawn.start(pkg, exe, args, label=f'start{i}')
+        deadline = time.monotonic() + 30.0
+        while not _handles(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert _handles(proc.pid, signal.SIGTERM), f'{exe} never installed its handlers'
+        time.sleep(delay)
+        os.kill(proc.pid, signal.SIGINT)
+        try:
+            code: Any = proc.wait(EXIT_BOUND_S + 5.0)
+        except subprocess.TimeoutExpired:
+            code = 'still running'
+        log = spawn.log(f'start{i}')
+        outcomes.append((delay, code, log.count('Traceback'), 'during start-up' in log,
+                         log[-400:] if code != 0 or 'Traceback' in log else ''))
+        spawn.stop_all()
+        spawn.procs.clear()
+    bad = [o for o in outcomes if o[1] != 0 or o[2]]
+    assert not bad, f'{name}: {len(bad)} of {len(outcomes)} unclean: {bad}'
+    assert any(o[3] for o in outcomes), f'{name}: no signal landed in the imports: {outcomes}'

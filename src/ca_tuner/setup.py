@@ -25,10 +25,10 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'tuner = ca_tuner.tuner_node:main',
+            'tuner = ca_tuner.entry:tuner',
             'tune_offline = ca_tuner.tune_offline:main',
             'score_bag = ca_tuner.score_bag:main',
-            'replay_bag = ca_tuner.replay_node:main',
+            'replay_bag = ca_tuner.entry:replay_bag',
             'evaluate = ca_tuner.evaluate:main',
         ],
     },

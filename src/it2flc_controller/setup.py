@@ -25,8 +25,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'controller = it2flc_controller.node:main',
-            'sim_axis = it2flc_controller.bringup:main',
+            'controller = it2flc_controller.entry:controller',
+            'sim_axis = it2flc_controller.entry:sim_axis',
         ],
     },
 )

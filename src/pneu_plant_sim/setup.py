@@ -25,7 +25,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'plant_sim = pneu_plant_sim.node:main',
+            'plant_sim = pneu_plant_sim.entry:plant_sim',
         ],
     },
 )

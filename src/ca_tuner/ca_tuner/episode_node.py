@@ -20,7 +20,7 @@ from typing import Any
 
 import rclpy
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
-from pneu_util import stamp_ns
+from pneu_util.stamps import stamp_ns
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node

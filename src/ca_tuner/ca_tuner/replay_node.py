@@ -32,7 +32,7 @@ from typing import Any
 
 import rclpy
 from pneu_msgs.msg import ActuatorState, PositionSetpoint
-from pneu_util import init
+from pneu_util.lifecycle import init
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException

@@ -39,7 +39,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializ
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from pneu_util import init
+from pneu_util.lifecycle import init
 
 from it2flc_controller.controller import ControllerConfig
 
@@ -278,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     node = None
     code = 1
     try:
+        if stop.requested:  # Ctrl-C during start-up (pneu_util.early)
+            raise KeyboardInterrupt
         node = TunerNode()
         code = node.run()
     except (KeyboardInterrupt, ExternalShutdownException):

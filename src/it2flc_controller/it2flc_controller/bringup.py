@@ -82,7 +82,7 @@ def run_composed(namespace: str, clock_mode: str, params_file: str | None,
     Ctrl-C/SIGTERM or after ``duration_s`` [s], 2 on a bad parameter)."""
     from pneu_plant_sim.errors import PlantError
     from pneu_plant_sim.node import PlantSimNode
-    from pneu_util import run_nodes
+    from pneu_util.lifecycle import run_nodes
 
     from .errors import FuzzyError
     from .node import ControllerNode
@@ -197,7 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as err:  # noqa: BLE001 - a clear line instead of a traceback
         print(f'sim_axis: error: {err}', file=sys.stderr)
         return 2
-    stop = {'now': False}
+    from pneu_util.early import take_pending
+
+    stop = {'now': take_pending() is not None}  # a Ctrl-C during start-up counts
 
     def on_signal(signum: int, frame: object) -> None:
         stop['now'] = True

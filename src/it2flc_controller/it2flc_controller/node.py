@@ -22,7 +22,8 @@ from typing import Any
 
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from pneu_util import quiet_after_shutdown, run_nodes, stamp_ns
+from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.stamps import stamp_ns
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data

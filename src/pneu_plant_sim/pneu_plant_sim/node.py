@@ -36,7 +36,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
-from pneu_util import quiet_after_shutdown, run_nodes, stamp_msg, stamp_ns
+from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.stamps import stamp_msg, stamp_ns
 from std_srvs.srv import Trigger
 
 from .errors import PlantError

@@ -38,6 +38,8 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from . import early
+
 __all__ = ['ShutdownSignals', 'init', 'make_executor', 'quiet_after_shutdown', 'run_nodes',
            'spin']
 
@@ -58,8 +60,9 @@ class ShutdownSignals:
 
     def __init__(self, *, interrupt: bool = False) -> None:
         self.interrupt = interrupt
-        self.received: int | None = None
         self._previous = {s: signal.signal(s, self._on_signal) for s in SIGNALS}
+        # a signal recorded by pneu_util.early since the program started counts as received
+        self.received: int | None = early.take_pending()
 
     @property
     def requested(self) -> bool:

@@ -1,0 +1,91 @@
+"""Signal handling from a program's first line, before its heavy imports.
+
+A console script imports its node module before ``main`` runs, and that import (numpy, numba,
+rclpy, the message types) takes a second or more. A Ctrl-C in that window would raise
+:class:`KeyboardInterrupt` inside some import and print a traceback. The console entry points of
+the suite therefore go through :func:`run_main`: it installs handlers that only *record* SIGINT
+and SIGTERM, then imports the program. A signal recorded during the import ends the program at
+once with exit code 0 (nothing had started); one that arrives after the import but before the
+program installs :class:`pneu_util.lifecycle.ShutdownSignals` is handed over to them
+(:func:`take_pending`), so the program stops at its first check.
+
+When the program's ``main`` returns, :func:`run_main` ends the process itself (:func:`exit_now`):
+the exit functions registered with :mod:`atexit` run and the standard streams are flushed, then
+:func:`os._exit`. By then the nodes are destroyed and the ROS context is shut down; what is left
+is the interpreter's own teardown of numpy, numba and scipy, which took 0.4-1.4 s on a loaded
+2-core machine (measured: ``main`` returned 12-48 ms after SIGINT, the process was gone
+0.36-1.4 s after it, and 0.03-0.12 s after it with this exit). ``ros2 launch`` and ``sim_axis``
+wait for that time; a Ctrl-C should not.
+
+This module imports only the standard library, and so does the package ``__init__``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import importlib
+import os
+import signal
+import sys
+from types import FrameType
+from typing import NoReturn
+
+__all__ = ['exit_now', 'install', 'run_main', 'take_pending']
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_pending: int | None = None
+
+
+def _record(signum: int, frame: FrameType | None) -> None:
+    global _pending
+    if _pending is not None:  # a second signal: the user insists
+        raise SystemExit(128 + signum)
+    _pending = signum
+
+
+def install() -> None:
+    """Install the recording handlers for SIGINT and SIGTERM."""
+    for sig in SIGNALS:
+        signal.signal(sig, _record)
+
+
+def take_pending() -> int | None:
+    """The signal recorded since :func:`install` (None if none), and forget it."""
+    global _pending
+    signum, _pending = _pending, None
+    return signum
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process with ``code``: :mod:`atexit` functions, streams flushed, ``os._exit``.
+
+    Only for a program that has finished (its ROS context shut down): threads still running
+    are not waited for.
+    """
+    run_exitfuncs = getattr(atexit, '_run_exitfuncs', None)  # CPython; elsewhere a plain exit
+    if run_exitfuncs is None:
+        sys.exit(code)
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed or a broken pipe: nothing more to say
+            pass
+    os._exit(code)
+
+
+def run_main(module: str, function: str = 'main') -> NoReturn:
+    """Import ``module`` with the recording handlers in force, run ``function()`` and end the
+    process with its exit code (:func:`exit_now`).
+
+    Exit code 0 without calling ``function`` when a signal arrived during the import. An
+    exception out of ``function`` (``SystemExit`` of argparse included) propagates as usual.
+    """
+    install()
+    target = getattr(importlib.import_module(module), function)
+    if _pending is not None:
+        print(f'{sys.argv[0]}: stopped by signal {_pending} during start-up', file=sys.stderr,
+              flush=True)
+        exit_now(0)
+    code = target()
+    exit_now(int(code) if code is not None else 0)

@@ -1,0 +1,87 @@
+"""pneu_util.early: a signal during the imports, the hand-over, the exit of a finished program."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+from pneu_util import early
+from pneu_util.lifecycle import ShutdownSignals
+
+
+def _program(tmp: Path, import_s: float, body: str) -> subprocess.Popen[str]:
+    """A program started like the console entry points: ``run_main('slowmod')``, where the
+    import of ``slowmod`` takes ``import_s`` [s] and its ``main`` is ``body``."""
+    (tmp / 'slowmod.py').write_text(textwrap.dedent(f'''
+        import time
+        time.sleep({import_s})
+
+        def main():
+        ''') + textwrap.indent(textwrap.dedent(body), '    '))
+    code = 'from pneu_util.early import run_main\nrun_main("slowmod")\n'
+    return subprocess.Popen([sys.executable, '-c', code], cwd=tmp, text=True,
+                            env={**os.environ, 'PYTHONPATH': f'{tmp}:{os.environ["PYTHONPATH"]}'
+                                 if os.environ.get('PYTHONPATH') else str(tmp)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _caught(pid: int, sig: int) -> bool:
+    status = Path(f'/proc/{pid}/status').read_text()
+    mask = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith('SigCgt:')), 16)
+    return bool(mask >> (sig - 1) & 1)
+
+
+def test_signal_during_the_imports_exits_zero_without_traceback(tmp_path: Path) -> None:
+    """SIGINT while the program's module is still importing: exit 0, one line, no main."""
+    proc = _program(tmp_path, 5.0, 'print("main ran")\nreturn 0\n')
+    deadline = time.monotonic() + 30.0
+    while not _caught(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:
+        time.sleep(0.001)
+    os.kill(proc.pid, signal.SIGINT)
+    out, err = proc.communicate(timeout=30.0)
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'during start-up' in err
+    assert 'main ran' not in out
+
+
+def test_finished_program_exits_with_its_code_and_flushed_output(tmp_path: Path) -> None:
+    """main's code is the exit code; atexit functions ran; buffered output is not lost."""
+    body = '''
+        import atexit, sys
+        atexit.register(lambda: print("atexit ran"))
+        sys.stdout.write("buffered, no newline")
+        return 3
+        '''
+    proc = _program(tmp_path, 0.0, body)
+    out, err = proc.communicate(timeout=30.0)
+    assert proc.returncode == 3, err
+    assert 'buffered, no newline' in out and 'atexit ran' in out
+
+
+def test_exception_in_main_propagates(tmp_path: Path) -> None:
+    """A failure in main is not swallowed by the fast exit: traceback and exit code 1."""
+    proc = _program(tmp_path, 0.0, 'raise RuntimeError("boom")\n')
+    _, err = proc.communicate(timeout=30.0)
+    assert proc.returncode == 1 and 'RuntimeError: boom' in err
+
+
+def test_shutdown_signals_adopt_a_recorded_signal() -> None:
+    """A signal recorded before the program's own handlers counts as received by them."""
+    before = {s: signal.getsignal(s) for s in early.SIGNALS}
+    try:
+        early.install()
+        os.kill(os.getpid(), signal.SIGTERM)
+        stop = ShutdownSignals()
+        try:
+            assert stop.requested and stop.received == signal.SIGTERM
+            assert early.take_pending() is None  # handed over once
+        finally:
+            stop.restore()
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
