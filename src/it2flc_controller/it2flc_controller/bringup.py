@@ -114,6 +114,25 @@ def die_with_parent() -> None:
     ctypes.CDLL('libc.so.6', use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
 
+#: how long [s] the supervisor waits for a child to install its signal handlers before it
+#: signals it anyway (Supervisor.stop)
+READY_WAIT_S = 3.0
+
+
+def catches_sigterm(pid: int) -> bool:
+    """True if process ``pid`` has a handler for SIGTERM (its ``SigCgt`` mask in ``/proc``):
+    Python alone does not, so a pneu-servo program has then installed its own
+    (:mod:`pneu_util.early`). True as well where ``/proc`` cannot tell (nothing to wait for)."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return True
+    for line in status.splitlines():
+        if line.startswith('SigCgt:'):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return True
+
+
 class Supervisor:
     """Start processes, forward signals, stop all when one dies."""
 
@@ -138,7 +157,17 @@ class Supervisor:
 
     def stop(self, timeout: float = 5.0) -> list[tuple[str, int]]:
         """SIGINT every process group, SIGKILL what is left after ``timeout`` [s]; returns
-        ``[(label, exit code), ...]``."""
+        ``[(label, exit code), ...]``.
+
+        A child still in its first instants (the interpreter and the console-script wrapper,
+        before :mod:`pneu_util.early` has its handlers) would turn a SIGINT into a traceback;
+        it is given up to ``READY_WAIT_S`` to install them before it is signalled.
+        """
+        deadline = time.monotonic() + READY_WAIT_S
+        for _, p in self.procs:
+            while (p.poll() is None and not catches_sigterm(p.pid)
+                   and time.monotonic() < deadline):
+                time.sleep(0.005)
         for _, p in self.procs:
             if p.poll() is None:
                 try:
