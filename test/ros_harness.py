@@ -136,10 +136,18 @@ class GraphProbe:
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
         self._run = True
+        #: what spin_once raised, in order (the thread goes on spinning)
+        self.spin_errors: list[str] = []
 
         def spin() -> None:
             while self._run and rclpy.ok():
-                self._executor.spin_once(timeout_sec=0.02)
+                try:
+                    self._executor.spin_once(timeout_sec=0.02)
+                except Exception as err:  # noqa: BLE001 - keep spinning, but keep the reason
+                    # an entity destroyed from the test's thread while the executor waits on
+                    # it raises here; without the catch the thread ended and the probe
+                    # silently received nothing more for the rest of the test
+                    self.spin_errors.append(repr(err))
 
         self._thread = threading.Thread(target=spin, daemon=True)
         self._thread.start()
@@ -151,7 +159,8 @@ class GraphProbe:
             if predicate():
                 return
             time.sleep(0.01)
-        raise AssertionError(f'timed out after {timeout_s} s waiting for {what}')
+        errors = f' (probe spin errors: {self.spin_errors[-3:]})' if self.spin_errors else ''
+        raise AssertionError(f'timed out after {timeout_s} s waiting for {what}{errors}')
 
     def call(self, client, request, timeout_s: float = 5.0):
         """Call a service and wait for the response."""

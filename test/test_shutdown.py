@@ -133,8 +133,12 @@ def _run_round(spawn: Any, probe: Any, tmp: Path, case: Case, tag: str,
             spawn.start(pkg, name, args, label=f'partner{tag}{i}-{j}')
         pkg, name, args = case.target(ns, tmp)
         targets.append((ns, spawn.start(pkg, name, args, label=f'target{tag}{i}')))
-    probe.wait_until(lambda: all(n >= case.min_messages for n in counts.values()), 90.0,
-                     f'messages on {case.flow_topic} of every instance ({counts})')
+    try:
+        probe.wait_until(lambda: all(n >= case.min_messages for n in counts.values()), 90.0,
+                         f'messages on {case.flow_topic} of every instance ({counts})')
+    except AssertionError as err:  # say what the programs said
+        tails = {label: spawn.log(label)[-700:] for label, _ in spawn.procs}
+        raise AssertionError(f'{err}; logs: {tails}') from None
     results = []
     for (ns, proc), sig in zip(targets, signals):
         start = counts[ns]
