@@ -1,5 +1,5 @@
 # pneu-servo: every target does its own set-up (scripts/setup.sh is idempotent and fast when warm).
-.PHONY: setup test test-unit test-system test-stress demo bench clean
+.PHONY: setup test test-unit test-system test-stress demo evaluate bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -19,6 +19,10 @@ test-stress: setup
 
 demo: setup
 	@bash scripts/run.sh demo $(ARGS)
+
+# the evaluation report with the full budgets into out/evaluation (about 17 min on 2 cores)
+evaluate: setup
+	@bash scripts/run.sh evaluate $(ARGS)
 
 bench: setup
 	@bash scripts/run.sh bench $(ARGS)

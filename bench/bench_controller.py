@@ -21,10 +21,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from it2flc_controller.controller import BatchController, Controller, ControllerConfig
-from it2flc_controller.controller import fls_from_config
-from it2flc_controller.reduce import ekm_reduce, km_reduce, switch_reduce
-from it2flc_controller.rules import compiled_eval_batch, stack_compiled
+from it2flc_controller import BatchController, Controller, ControllerConfig
+from it2flc_controller import fls_from_config
+from it2flc_controller import ekm_reduce, km_reduce, switch_reduce
+from it2flc_controller.fuzzy.compiled import compiled_eval_batch, stack_compiled
 
 P0 = 3.7e5
 

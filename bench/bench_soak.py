@@ -1,4 +1,6 @@
-"""Soak: 1 kHz real time for 10 minutes, sim + controller + recorder (issue 7, item 9).
+"""Soak: 1 kHz real time for 10 minutes, sim + controller + recorder.
+
+What it checks is described in doc/ros.md, section 'Real time and lockstep'.
 
 * the axis: ``sim_axis --composed --clock-mode realtime`` (plant_sim + controller in one
   process), which logs the command latency at the plant (arrival minus the stamp of the state
@@ -46,13 +48,13 @@ def main() -> int:
     minutes = 1.0 if args.quick else args.minutes
     period = 10.0 if args.quick else 60.0
     duration = minutes * 60.0
-    from ca_tuner.bag import read_messages
+    from ca_tuner.bags.io import read_messages
 
     with isolated_domain(), tempfile.TemporaryDirectory() as tmp:
         tmpdir = Path(tmp)
         axis_log = open(tmpdir / 'axis.log', 'w')  # noqa: SIM115
         axis = subprocess.Popen(
-            [str(executable('it2flc_controller', 'sim_axis')), '--composed', '--clock-mode',
+            [str(executable('pneu_bringup', 'sim_axis')), '--composed', '--clock-mode',
              'realtime', f'--plant-arg=-p latency_report_period_s:={period}'],
             stdout=axis_log, stderr=subprocess.STDOUT, start_new_session=True)
         rec = subprocess.Popen(

@@ -21,12 +21,13 @@ import time
 
 import numpy as np
 
-from ca_tuner.ca import CulturalAlgorithm
-from ca_tuner.closed_loop import Profile, simulate_closed_loop, simulate_scalar
-from ca_tuner.cost import make_cost
-from ca_tuner.metrics import step_metrics
-from ca_tuner.tune_offline import offline_space
-from it2flc_controller.controller import ControllerConfig
+from ca_tuner.optim.ca import CulturalAlgorithm
+from ca_tuner.scoring.closed_loop import simulate_closed_loop, simulate_scalar
+from ca_tuner.scoring.profile import Profile
+from ca_tuner.scoring.cost import make_cost
+from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.tuning.offline import offline_space
+from it2flc_controller import ControllerConfig
 
 
 def run_ca(mode: str, iterations: int, t_end: float) -> tuple[float, float, int]:

@@ -9,9 +9,13 @@
    with the core loop's prediction for the same gains.
 4. Prints rise time, settling time, overshoot, steady-state error and ISE, and writes a short
    report (``report.md`` + PNG) into the output folder it prints (default ``out/demo``).
-5. Runs the evaluation (``evaluate``: the paper's experiments, baselines, corners, the plant's
-   physical limit; about 5 minutes here) into ``out/demo/evaluation``; ``--no-evaluate`` skips
-   it, ``--quick-evaluate`` runs its small-budget version.
+5. Runs the small-budget evaluation (``evaluate --quick``: the paper's experiments, baselines,
+   corners, the plant's physical limit) into ``out/demo/evaluation``; ``--full-evaluate`` runs
+   the full budgets instead (as ``make evaluate``; about 17 minutes on 2 cores),
+   ``--no-evaluate`` skips it.
+
+The whole demo takes well under 3 minutes once the workspace is set up; it prints a line per
+stage and, at the end, how to run the full evaluation.
 """
 
 from __future__ import annotations
@@ -32,9 +36,9 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
     """Bring up the axis, run the step, return (trace, sim seconds, wall seconds)."""
     import rclpy
 
-    from ca_tuner.bag import read_trace
-    from ca_tuner.episode_node import EpisodeRunner
-    from it2flc_controller.bringup import Supervisor, node_commands
+    from ca_tuner.bags.io import read_trace
+    from ca_tuner.ros.episode_node import EpisodeRunner
+    from pneu_bringup.bringup import Supervisor, node_commands
 
     # paced lockstep so that this recorder loses nothing; the episode is the deterministic one
     # the tuner uses (reset-flagged start, setpoints scheduled on the state stamps)
@@ -67,9 +71,12 @@ def main() -> int:
     ap.add_argument('--duration', type=float, default=1.5, help='episode length [s, sim]')
     ap.add_argument('--iterations', type=int, default=50, help='CA generations (Table 3: 50)')
     ap.add_argument('--no-evaluate', action='store_true', help='skip the evaluation report')
+    ap.add_argument('--full-evaluate', action='store_true',
+                    help='the full-budget evaluation (as make evaluate; about 17 minutes)')
     ap.add_argument('--quick-evaluate', action='store_true',
-                    help='small-budget evaluation (about a minute)')
+                    help='the small-budget evaluation (the default; kept for old scripts)')
     args = ap.parse_args()
+    demo_start = time.monotonic()
     os.environ.setdefault('ROS_DOMAIN_ID', '42')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
@@ -79,10 +86,11 @@ def main() -> int:
     import matplotlib.pyplot as plt
     import yaml
 
-    from ca_tuner import tune_offline
-    from ca_tuner.closed_loop import Profile, simulate_scalar
-    from ca_tuner.metrics import step_metrics
-    from it2flc_controller.controller import ControllerConfig
+    from ca_tuner.cli import tune_offline
+    from ca_tuner.scoring.closed_loop import simulate_scalar
+    from ca_tuner.scoring.profile import Profile
+    from ca_tuner.scoring.metrics import step_metrics
+    from it2flc_controller import ControllerConfig
     from pneu_plant_sim.params import PlantParams
 
     out: Path = args.out
@@ -173,17 +181,20 @@ def main() -> int:
                'lockstep_speedup': rows[lab][4]} for lab in rows}, indent=2))
     print(f'[demo] report: {out / "report.md"}')
     if not args.no_evaluate:
-        from ca_tuner import evaluate
+        from ca_tuner.cli import evaluate
 
         print('[demo] 4/4 evaluation report (evaluate'
-              f"{' --quick' if args.quick_evaluate else ''}) ...", flush=True)
+              f"{'' if args.full_evaluate else ' --quick'}) ...", flush=True)
         code = evaluate.main(['--out', str(out / 'evaluation'), '--no-progress']
-                             + (['--quick'] if args.quick_evaluate else []))
+                             + ([] if args.full_evaluate else ['--quick']))
         if code != 0:
             print(f'[demo] error: evaluate exited {code}')
             return 1
         print(f'[demo] evaluation: {out / "evaluation" / "report.md"}')
-    print(f'[demo] output folder: {out}')
+    print(f'[demo] output folder: {out}  ({time.monotonic() - demo_start:.0f} s)')
+    if not args.full_evaluate:
+        print('[demo] the full evaluation (the paper-sized budgets, about 17 minutes on 2 cores): '
+              'make evaluate  (or: evaluate --out out/evaluation)')
     return 0
 
 

@@ -10,7 +10,8 @@ fi
 # shellcheck disable=SC1091
 source "$_pneu_venv/bin/activate"
 if [ "${ROS_DISTRO:-}" != "jazzy" ]; then
-  # pip mode: the venv prefix is itself an ament prefix (see ../shared/ROS_ON_PIP.md)
+  # pip mode: the venv prefix is itself an ament prefix (doc/ros.md, section
+  # 'ROS 2 from PyPI wheels')
   export AMENT_PREFIX_PATH="$_pneu_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 fi
 # colcon's setup scripts read unset variables: relax nounset while sourcing them

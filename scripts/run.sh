@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Run a job inside the built workspace:
-# `scripts/run.sh pytest|pytest-unit|pytest-system|pytest-stress|demo|bench [ARGS...]`.
+# `scripts/run.sh pytest|pytest-unit|pytest-system|pytest-stress|demo|evaluate|bench [ARGS...]`.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 # shellcheck disable=SC1091
 source scripts/env.sh
-UNIT=(src/pneu_util/test src/pneu_plant_sim/test src/it2flc_controller/test src/ca_tuner/test)
+UNIT=(src/pneu_util/test src/pneu_plant_sim/test src/it2flc_controller/test src/ca_tuner/test
+      src/pneu_bringup/test)
 PYTEST=(python -m pytest --import-mode=importlib -p no:cacheprovider -q -ra --timeout=600)
 job="${1:-pytest}"; shift || true
 case "$job" in
@@ -29,6 +30,8 @@ case "$job" in
     echo "stress: $failed of $runs run(s) failed (--cpu-load $cores)"
     [ "$failed" -eq 0 ] ;;
   demo) exec python scripts/demo.py "$@" ;;
+  evaluate) exec python -c 'import sys; from ca_tuner.cli.evaluate import main; sys.exit(main())' \
+    --out out/evaluation "$@" ;;
   bench) exec python bench/run_all.py "$@" ;;
   *) echo "scripts/run.sh: unknown job $job" >&2; exit 2 ;;
 esac

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import rclpy
 
-from ca_tuner.episode_node import EpisodeRunner, step_profile
+from ca_tuner.ros.episode_node import EpisodeRunner, step_profile
 
 
 def main() -> int:

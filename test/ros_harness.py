@@ -12,10 +12,11 @@ import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from ament_index_python.packages import get_package_prefix
 
-from it2flc_controller.bringup import die_with_parent
+from pneu_bringup.bringup import die_with_parent
 
 
 @contextlib.contextmanager
@@ -176,3 +177,40 @@ class GraphProbe:
         self._thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+
+#: episodes tried until one is valid, as many as the tuner tries by default (1 + its
+#: max_retries of 3): on a loaded machine the recorder can lose states or publish the step's
+#: schedule late; such an episode is reported invalid and run again; a valid one must meet the
+#: test's figures
+EPISODE_ATTEMPTS = 4
+
+
+def lockstep_step_episode(spawn: ProcessGroup, out: Path, step_m: float, hold_s: float,
+                          run_s: float, controller_args: Sequence[str] = ()) -> Any:
+    """plant_sim (lockstep, paced at 1.5x real time) and a controller (``controller_args``
+    after ``--ros-args``), then a reset step episode (``EpisodeRunner.run_reset_step``: hold
+    ``hold_s`` [s] at 0, step to ``step_m`` [m], ``run_s`` [s] more), run again while it is
+    invalid, up to EPISODE_ATTEMPTS times; returns the last episode's result."""
+    import rclpy
+
+    from ca_tuner.ros.episode_node import EpisodeRunner
+
+    spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep',
+                                                '-p', 'lockstep_max_rtf:=1.5'], label='plant')
+    spawn.start('it2flc_controller', 'controller',
+                ['--ros-args', '-p', 'use_sim_time:=true', *controller_args],
+                label='controller')
+    rclpy.init()
+    runner = EpisodeRunner('', use_sim_time=True)
+    try:
+        runner.wait_for_axis(30.0)
+        for attempt in range(EPISODE_ATTEMPTS):
+            runner.confirm_setpoint(0.0)
+            res = runner.run_reset_step(0.0, step_m, hold_s, run_s, out / f'bag{attempt}')
+            if res.valid:
+                break
+    finally:
+        runner.close()
+        rclpy.try_shutdown()
+    return res

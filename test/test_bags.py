@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from ca_tuner.bag import BagWriter, pneu_typestore, read_trace
+from ca_tuner.bags.io import BagWriter, pneu_typestore, read_trace
 from ca_tuner.errors import BagError
 
 

@@ -1,7 +1,7 @@
 """The closed loop over ROS (plant_sim + controller processes, lockstep) against the core loop.
 
 The same controller, gains and plant run once through the nodes and once through
-``ca_tuner.closed_loop.simulate_scalar``; the step metrics must agree within the stated
+``ca_tuner.scoring.closed_loop.simulate_scalar``; the step metrics must agree within the stated
 tolerances. The episode is the deterministic one of the tuner (a reset-flagged start, the step
 scheduled on the state stamps, lockstep paced so that the recorder keeps up), so the loops
 differ only in the core loop's time arithmetic (k * dt against stamp differences).
@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import pytest
 
-from ca_tuner.bag import read_trace
-from ca_tuner.closed_loop import Profile, simulate_scalar
-from ca_tuner.episode_node import EpisodeRunner
-from ca_tuner.metrics import step_metrics
-from it2flc_controller.controller import ControllerConfig
+from ca_tuner.bags.io import read_trace
+from ca_tuner.scoring.closed_loop import simulate_scalar
+from ca_tuner.scoring.profile import Profile
+from ca_tuner.scoring.metrics import step_metrics
+from it2flc_controller import ControllerConfig
 from pneu_plant_sim.params import PlantParams
+from ros_harness import lockstep_step_episode
 
-HOLD_S, STEP_M, RUN_S = 0.1, 0.1, 0.8
-#: episodes tried until one is valid: on a loaded machine this recorder can lose states or
-#: publish the step's schedule late; such an episode is reported invalid (and the tuner reruns
-#: it); a valid one must match the core loop
-ATTEMPTS = 3
+#: a hold of 0.3 s of sim time before the step: the step setpoint, sent when the reset is
+#: answered, must reach the controller before then (0.2 s of wall time at the 1.5x pace); 0.1 s
+#: was seen too short with six busy loops on 2 cores
+HOLD_S, STEP_M, RUN_S = 0.3, 0.1, 1.0
 #: |ROS - core| allowed: the same loop, up to the rounding of the time arithmetic
 TOL = {'rise_time_s': 1e-3, 'settling_time_s': 2e-3, 'overshoot_pct': 0.05,
        'steady_state_error_m': 1e-5}
@@ -34,30 +34,10 @@ TOL = {'rise_time_s': 1e-3, 'settling_time_s': 2e-3, 'overshoot_pct': 0.05,
 def test_ros_step_matches_core_loop(spawn, tmp_path, request, gains, load) -> None:
     """A 0.1 m step over ROS in lockstep meets the core loop's figures within TOL, also with
     every core saturated by busy loops (``loaded``): lockstep waits for each command."""
-    import rclpy
-
     if load == 'loaded':
         request.getfixturevalue('cpu_load')
-
-    spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep',
-                                                '-p', 'lockstep_max_rtf:=1.5'], label='plant')
-    args = ['--ros-args', '-p', 'use_sim_time:=true']
-    for k, v in gains.items():
-        args += ['-p', f'{k}:={v}']
-    spawn.start('it2flc_controller', 'controller', args, label='controller')
-    rclpy.init()
-    runner = EpisodeRunner('', use_sim_time=True)
-    try:
-        runner.wait_for_axis(30.0)
-        for attempt in range(ATTEMPTS):  # an invalid episode is run again, as the tuner does
-            runner.confirm_setpoint(0.0)
-            res = runner.run_reset_step(0.0, STEP_M, HOLD_S, RUN_S - HOLD_S,
-                                        tmp_path / f'bag{attempt}')
-            if res.valid:
-                break
-    finally:
-        runner.close()
-        rclpy.try_shutdown()
+    args = [a for k, v in gains.items() for a in ('-p', f'{k}:={v}')]
+    res = lockstep_step_episode(spawn, tmp_path, STEP_M, HOLD_S, RUN_S - HOLD_S, args)
     assert res.completed and res.valid, res.message
     trace = read_trace(res.bag)
     ros = step_metrics(trace.t_s, trace.setpoint_m, trace.position_m, trace.command_v)

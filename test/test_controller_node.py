@@ -10,7 +10,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
-from it2flc_controller.controller import Controller, ControllerConfig
+from it2flc_controller import Controller, ControllerConfig
 
 S = ControllerState
 

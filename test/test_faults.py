@@ -1,5 +1,5 @@
 """Faults and bad input as a system: killed and restarted nodes, bad setpoints and parameters,
-interrupted recordings (issue 7, items 1, 2, 4, 5, 8)."""
+interrupted recordings (doc/ros.md, section 'Shutdown'; doc/tuning.md, section 'Bags')."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
-from ca_tuner.bag import read_trace
+from ca_tuner.bags.io import read_trace
 from ca_tuner.errors import BagError
 
 HERE = Path(__file__).resolve().parent

@@ -15,7 +15,7 @@ import pytest
 from pneu_msgs.msg import ActuatorState, ValveCommand
 from rclpy.qos import QoSProfile
 
-from ca_tuner.episode_node import EpisodeRunner, step_profile
+from ca_tuner.ros.episode_node import EpisodeRunner, step_profile
 
 UNCOMMANDED = ActuatorState.STATUS_UNCOMMANDED
 

@@ -12,7 +12,7 @@ import pytest
 from ament_index_python.packages import get_package_share_directory
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ca_tuner.bag import pneu_typestore
+from ca_tuner.bags.io import pneu_typestore
 
 SHARE = Path(get_package_share_directory('pneu_msgs'))
 VALUES: dict[str, dict[str, Any]] = {
@@ -143,3 +143,17 @@ def test_rosbags_type_hash_equals_generated(name: str) -> None:
     expected = {h['type_name']: h['hash_string'] for h in generated_hash['type_hashes']}
     store = pneu_typestore()
     assert store.hash_rihs01(f'pneu_msgs/msg/{name}') == expected[f'pneu_msgs/msg/{name}']
+
+
+def test_reset_service_has_typed_first_stamp_and_comments() -> None:
+    """pneu_msgs/srv/Reset: empty request; success, message and first_stamp, each commented."""
+    from pneu_msgs.srv import Reset
+
+    assert Reset.Request.get_fields_and_field_types() == {}
+    assert Reset.Response.get_fields_and_field_types() == {
+        'success': 'boolean', 'message': 'string', 'first_stamp': 'builtin_interfaces/Time'}
+    text = (SHARE / 'srv' / 'Reset.srv').read_text()
+    for line in text.splitlines():
+        code = line.split('#', 1)[0].strip()
+        if code and code != '---':
+            assert '#' in line, f'Reset.srv: field without comment: {line!r}'

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 from pneu_msgs.msg import ActuatorState, ValveCommand
+from pneu_msgs.srv import Reset
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from std_srvs.srv import Trigger
 
 from pneu_plant_sim.integrate import PlantStepper
 from pneu_plant_sim.model import initial_state
@@ -123,7 +123,7 @@ def test_reset_service_and_parameter_refusal(spawn, probe) -> None:
     req = SetParameters.Request(parameters=[
         Parameter('initial_position', value=0.04).to_parameter_msg()])
     assert probe.call(setp, req).results[0].successful
-    res = probe.call(node.create_client(Trigger, '/plant_sim/reset'), Trigger.Request())
+    res = probe.call(node.create_client(Reset, '/plant_sim/reset'), Reset.Request())
     assert res.success and '0.04' in res.message and 't_ns=' in res.message
     last.clear()
     probe.wait_until(lambda: len(last) > 5, 5.0, 'states after reset')

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from ca_tuner.bag import BagMessages, BagWriter, pneu_typestore, read_messages, stamp_ns
+from ca_tuner.bags.io import BagMessages, BagWriter, pneu_typestore, read_messages, stamp_ns
 from ca_tuner.errors import BagError, TunerError
-from ca_tuner.replay import ReplayClock, replay_plan, replay_schedule
+from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule
 from ros_harness import executable  # test/ is on sys.path (conftest.py)
 
 STORE = pneu_typestore()
@@ -246,7 +246,7 @@ def test_replay_bag_bad_bag_one_error_line(tmp_path: Path, case: str) -> None:
 def test_replay_bag_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                          ) -> None:
     """Bad options exit 2 before ROS starts; an empty folder exits 1 (in-process main)."""
-    from ca_tuner.replay_node import main
+    from ca_tuner.ros.replay_node import main
 
     assert main([str(tmp_path), '--rate', '0']) == 2
     assert 'rate must be a finite factor > 0' in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """score_bag: bags (ours and ``ros2 bag record``-like) scored as the metrics module scores them.
 
 The CLI cases run the installed executable as a subprocess (exit code, one stderr line per
-failure naming the bag, never a traceback); the rest call :func:`ca_tuner.score_bag.main` or
+failure naming the bag, never a traceback); the rest call :func:`ca_tuner.cli.score_bag.main` or
 the reading functions in-process. Every bag goes to ``tmp_path``.
 """
 
@@ -20,11 +20,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from ca_tuner.bag import BagWriter, msg_dir, pneu_typestore, read_trace
+from ca_tuner.bags.io import BagWriter, msg_dir, pneu_typestore, read_trace
 from ca_tuner.errors import BagError, TunerError
-from ca_tuner.metrics import step_metrics, tracking_metrics
-from ca_tuner.score_bag import find_step_time, main
-from ca_tuner.trace import Trace
+from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
+from ca_tuner.bags.score import find_step_time
+from ca_tuner.cli.score_bag import main
+from ca_tuner.records import Trace
 from ros_harness import executable  # test/ is on sys.path (conftest.py)
 
 STORAGES = ['mcap', 'sqlite3']
@@ -324,7 +325,7 @@ def test_score_bag_table_has_a_row_per_bag(tmp_path: Path,
 
 # ------------------------------------------------------------------------------ broken bags
 def _broken_cases(tmp: Path) -> dict[str, tuple[Path, str]]:
-    """Every broken-bag case of issue 7 item 3: path and a regex of its error."""
+    """Every broken-bag case (doc/tuning.md, section 'Bags'): path and a regex of its error."""
     cases: dict[str, tuple[Path, str]] = {}
     (tmp / 'empty').mkdir()
     cases['empty folder'] = (tmp / 'empty', 'empty folder')

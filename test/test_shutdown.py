@@ -22,7 +22,7 @@ from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 
-from ca_tuner.bag import BagWriter
+from ca_tuner.bags.io import BagWriter
 
 #: signal -> process gone [s], the bound the suite promises. Before the programs ended with
 #: pneu_util.early.exit_now, the interpreter's teardown of numpy/numba/scipy after main had
@@ -52,7 +52,7 @@ def controller(ns: str, mode: str) -> tuple[str, str, list[str]]:
 
 def sim_axis(ns: str, mode: str, composed: bool) -> tuple[str, str, list[str]]:
     args = ['--namespace', ns, '--clock-mode', mode, '--plant-arg=-p lockstep_max_rtf:=1.0']
-    return ('it2flc_controller', 'sim_axis', args + (['--composed'] if composed else []))
+    return ('pneu_bringup', 'sim_axis', args + (['--composed'] if composed else []))
 
 
 @dataclass(frozen=True)

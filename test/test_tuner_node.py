@@ -68,9 +68,9 @@ def _controller_names(probe: Any, ns: str) -> set[str]:
 
 
 def _check_bags_score_as_logged(summary: dict[str, Any]) -> None:
-    from ca_tuner.bag import read_trace
-    from ca_tuner.cost import CostWeights
-    from ca_tuner.online import cost_weights, trace_cost
+    from ca_tuner.bags.io import read_trace
+    from ca_tuner.scoring.cost import CostWeights
+    from ca_tuner.tuning.online import cost_weights, trace_cost
 
     weights = cost_weights(summary['cost'], summary['weights']['failure'])
     assert weights == CostWeights(**summary['weights'])
@@ -83,7 +83,7 @@ def _check_bags_score_as_logged(summary: dict[str, Any]) -> None:
 
 
 def _check_result(summary: dict[str, Any], out: Path) -> None:
-    from it2flc_controller.controller import ControllerConfig
+    from it2flc_controller import ControllerConfig
 
     episodes = summary['episodes']
     assert len(episodes) == N_EPISODES
@@ -110,7 +110,7 @@ def _check_result(summary: dict[str, Any], out: Path) -> None:
 
 def _check_applied(probe: Any, summary: dict[str, Any], out: Path, namespaces: list[str]
                    ) -> None:
-    from ca_tuner.tune_offline import load_params_yaml
+    from ca_tuner.tuning.offline import load_params_yaml
 
     best = summary['best_x']
     for ns in namespaces:
@@ -148,13 +148,14 @@ def test_tuner_node_two_axes(spawn: Any, probe: Any, tmp_path: Path) -> None:
 def test_tuner_killed_resumes_to_the_uninterrupted_result(spawn, tmp_path) -> None:
     """Kill -9 the tuner mid-run; restarted on the same output folder it re-runs at most the
     interrupted episode and ends with the best gains of an uninterrupted run (same seed); every
-    completed episode's bag reads back (issue 7, item 7). Needs deterministic episodes: the
-    sim's reset and scheduled setpoints make the same gains give the same bag."""
+    completed episode's bag reads back (doc/tuning.md, section 'Online tuning'). Needs
+    deterministic episodes: the sim's reset and scheduled setpoints make the same gains give
+    the same bag."""
     import os
     import signal
     import time
 
-    from ca_tuner.bag import read_trace
+    from ca_tuner.bags.io import read_trace
 
     _bring_up(spawn)
     args = ['-p', 'namespaces:=[\'\']', '-p', f'population:={POPULATION}',

@@ -26,10 +26,10 @@ setup(
     entry_points={
         'console_scripts': [
             'tuner = ca_tuner.entry:tuner',
-            'tune_offline = ca_tuner.tune_offline:main',
-            'score_bag = ca_tuner.score_bag:main',
+            'tune_offline = ca_tuner.cli.tune_offline:main',
+            'score_bag = ca_tuner.cli.score_bag:main',
             'replay_bag = ca_tuner.entry:replay_bag',
-            'evaluate = ca_tuner.evaluate:main',
+            'evaluate = ca_tuner.cli.evaluate:main',
         ],
     },
 )

@@ -12,7 +12,6 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
@@ -26,7 +25,6 @@ setup(
     entry_points={
         'console_scripts': [
             'controller = it2flc_controller.entry:controller',
-            'sim_axis = it2flc_controller.entry:sim_axis',
         ],
     },
 )

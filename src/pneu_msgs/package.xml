@@ -3,12 +3,13 @@
 <package format="3">
   <name>pneu_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the pneu-servo suite: actuator state, valve command, position setpoint, controller diagnostics.</description>
+  <description>Messages and services of the pneu-servo suite: actuator state, valve command, position setpoint, controller diagnostics; the sim's reset service.</description>
   <maintainer email="pneu-servo@example.com">pneu-servo developers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

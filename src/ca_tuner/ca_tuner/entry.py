@@ -11,9 +11,9 @@ from pneu_util.early import run_main
 
 def tuner() -> NoReturn:
     """``ros2 run ca_tuner tuner``."""
-    run_main('ca_tuner.tuner_node')
+    run_main('ca_tuner.ros.tuner_node')
 
 
 def replay_bag() -> NoReturn:
     """``ros2 run ca_tuner replay_bag``."""
-    run_main('ca_tuner.replay_node')
+    run_main('ca_tuner.ros.replay_node')

@@ -5,7 +5,8 @@ Linearizing eq (6) at an operating point ``o`` (eq 7, ``m1'``, ``m2'`` into the 
     dm1' =  Cf1 dxv - Cp1 dP1,      dm2' = -Cf2 dxv - Cp2 dP2
 
 and the corrected chamber equations (3)-(4) give, with ``D1 = V1 s + gamma R T Cp1`` and
-``D2 = V2 s + gamma R T Cp2`` (eqs 8-11, corrected per DESIGN section 2)::
+``D2 = V2 s + gamma R T Cp2`` (eqs 8-11, corrected: doc/model.md,
+section 'Errata')::
 
     X(s) = Gs(s) Gd(s) U(s) - Gd(s) Fd(s)                                          (8)
     Gs(s) = gamma R T kv A (Cf1 D2 + Cf2 D1) / ((tau_v s + 1) D1 D2)               (9)

@@ -1,4 +1,5 @@
-"""Nonlinear pneumatic servo actuator model: paper eqs (1)-(6), corrected (DESIGN section 2).
+"""Nonlinear pneumatic servo actuator model: paper eqs (1)-(6), corrected (doc/model.md,
+section 'Errata').
 
 State ``x = [x, v, P1, P2, xv]`` (indices ``X, V, P1, P2, XV``): piston position [m] from mid
 stroke (positive extends chamber 1), velocity [m/s], absolute chamber pressures [Pa abs], spool
@@ -21,8 +22,9 @@ Valve (critical centre, four metering edges, each opened by ``x_leak`` when ``x_
     m1' = q(Ps, P1, max(xv, 0) + x_leak) - q(P1, Patm, max(-xv, 0) + x_leak)
     m2' = q(Ps, P2, max(-xv, 0) + x_leak) - q(P2, Patm, max(xv, 0) + x_leak)
 
-with ``q`` the Sanville flow of eq (6) (:func:`mass_flow`). The voltage is saturated to
-``+-u_max`` and the spool to ``+-kv u_max`` (its stroke); the disturbance to ``+-FD_MAX``.
+with ``q`` the Sanville flow of eq (6) (:func:`mass_flow`, :mod:`~pneu_plant_sim.flow`). The
+voltage is saturated to ``+-u_max`` and the spool to ``+-kv u_max`` (its stroke); the
+disturbance to ``+-FD_MAX``.
 
 End stops at ``+-x_stop``: a perfectly inelastic contact. In :func:`rhs` a piston at (or past)
 a stop cannot move further into it (velocity into the stop counts as zero, and an acceleration
@@ -40,15 +42,18 @@ finite input sequence give a finite state.
 
 from __future__ import annotations
 
-import math
-from typing import TYPE_CHECKING, Union
+from typing import Union
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .params import ParamArrays, PlantParams
+from .errors import PlantError
+from .flow import flow_ratio_factor
+from .kernel_constants import (
+    K_FLOW_COEFF, K_GAMMA_R_T, K_REG_SLOPE, K_V_DEAD, K_X_LEAK, K_XV_MAX, kernel_constants)
+from .params import ParamArrays, PlantParams
 
-    ParamsLike = Union[PlantParams, ParamArrays]
+#: One parameter set or a batch of them.
+ParamsLike = Union[PlantParams, ParamArrays]
 
 __all__ = [
     'FD_MAX',
@@ -58,15 +63,12 @@ __all__ = [
     'V',
     'X',
     'XV',
-    'c1_constant',
+    'ParamsLike',
     'chamber_flows',
     'chamber_volumes',
-    'derived_constants',
-    'flow_ratio_factor',
     'flow_stiffness_bound',
     'initial_state',
     'mass_flow',
-    'regularization_coefficients',
     'project',
     'rhs',
 ]
@@ -87,74 +89,6 @@ N_STATE = 5
 #: Disturbance forces are saturated to +-FD_MAX [N] (far beyond any physical load here), so that
 #: no finite input overflows the integrator.
 FD_MAX = 1.0e5
-
-# Layout of the derived-constant rows used by the fast integrator (see derived_constants).
-D_INV_M, D_B, D_A, D_GRT, D_AG, D_KV, D_INV_TAU, D_PS, D_PATM, D_UMAX = range(10)
-D_CQ, D_PCR, D_INV_1MPCR, D_RLIN, D_SLOPE, D_V10, D_V20, D_VDEAD, D_XSTOP = range(10, 19)
-D_XLEAK, D_XVMAX, D_QC = 19, 20, 21
-N_DERIVED = 22
-
-
-def c1_constant(gamma: float, R: float) -> float:
-    """Sanville's constant ``C1 = sqrt(gamma/R (2/(gamma+1))^((gamma+1)/(gamma-1)))`` (eq 6).
-
-    Units [sqrt(K) s / m]; 0.040418 for air (gamma 1.4, R 287).
-
-    Examples
-    --------
-    >>> round(c1_constant(1.4, 287.0), 6)
-    0.040418
-    """
-    return math.sqrt(gamma / R * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (gamma - 1.0)))
-
-
-def regularization_coefficients(pcr: np.ndarray | float, lin_width: np.ndarray | float
-                                ) -> tuple[np.ndarray, np.ndarray]:
-    """Coefficients ``(a, c)`` of the regularized region ``phi = a z + c z^2``, ``z = 1 - r``.
-
-    Chosen so that ``phi`` and its slope match eq (6) at ``r_lin = 1 - lin_width`` (a C1 joint):
-    ``a = 2 phi_l / w - t_l``, ``c = (t_l w - phi_l) / w^2`` with ``w = lin_width``,
-    ``phi_l = phi(r_lin)`` and ``t_l = -dphi/dr (r_lin) = s_l / ((1 - Pcr) sqrt(1 - s_l^2))``.
-    ``a`` is the (finite) slope ``-dphi/dr`` at ``r = 1``: 23.7 at Pcr 0.2, width 0.01.
-    """
-    pcr = np.asarray(pcr, dtype=np.float64)
-    w = np.asarray(lin_width, dtype=np.float64)
-    s_l = (1.0 - w - pcr) / (1.0 - pcr)
-    phi_l = np.sqrt(1.0 - s_l * s_l)
-    t_l = s_l / ((1.0 - pcr) * phi_l)
-    return 2.0 * phi_l / w - t_l, (t_l * w - phi_l) / (w * w)
-
-
-def flow_ratio_factor(r: np.ndarray | float, pcr: np.ndarray | float,
-                      lin_width: np.ndarray | float) -> np.ndarray:
-    """Pressure-ratio factor ``phi(r)`` of eq (6), regularized near ``r = 1`` [-].
-
-    ``phi = 1`` for ``r <= Pcr`` (choked), ``sqrt(1 - ((r - Pcr)/(1 - Pcr))^2)`` for
-    ``Pcr < r < r_lin`` (subsonic, Sanville), and ``a z + c z^2`` with ``z = 1 - r`` for
-    ``r_lin <= r <= 1``, ``r_lin = 1 - lin_width`` (see :func:`regularization_coefficients`);
-    0 for ``r > 1``. The regularized piece joins the curve with equal value and slope at
-    ``r_lin`` and reaches zero flow at ``r = 1`` with the finite slope ``a`` (the exact curve has
-    an infinite slope there, which makes a fixed-step integrator chatter). It is monotone and
-    nearly linear (``dphi/dz`` falls from ``a`` to the curve's slope across the region).
-
-    Parameters
-    ----------
-    r : array_like
-        Downstream over upstream pressure ``Pd / Pu`` [-], ``r >= 0``.
-    pcr : array_like
-        Critical pressure ratio [-].
-    lin_width : array_like
-        Width of the regularized region [-], ``0 < lin_width < 1 - pcr``.
-    """
-    r = np.asarray(r, dtype=np.float64)
-    one_m = 1.0 - pcr
-    r_lin = 1.0 - np.asarray(lin_width, dtype=np.float64)
-    qa, qc = regularization_coefficients(pcr, lin_width)
-    s = np.clip((r - pcr) / one_m, 0.0, 1.0)
-    sub = np.sqrt(np.maximum(1.0 - s * s, 0.0))
-    z = np.clip(1.0 - r, 0.0, None)
-    reg = z * (qa + qc * z)
-    return np.asarray(np.where(r <= pcr, 1.0, np.where(r < r_lin, sub, reg)))
 
 
 def mass_flow(pu: np.ndarray | float, pd: np.ndarray | float, xv: np.ndarray | float,
@@ -308,8 +242,6 @@ def initial_state(params: ParamsLike, position: float | np.ndarray | None = None
     -------
     ndarray, shape (5,) for PlantParams, (B, 5) for ParamArrays
     """
-    from .errors import PlantError
-
     pos = params.x_init if position is None else position
     pos_a = np.asarray(pos, dtype=np.float64)
     if not np.all(np.isfinite(pos_a)) or np.any(np.abs(pos_a) > params.x_stop):
@@ -323,60 +255,16 @@ def initial_state(params: ParamsLike, position: float | np.ndarray | None = None
     return out
 
 
-def derived_constants(params: ParamsLike) -> np.ndarray:
-    """Per-set constants of the fast (numba) integrator, shape (B, N_DERIVED) (or (1, ...)).
-
-    Row layout: the ``D_*`` indices of this module (1/M, b, A, gamma R T, alpha gamma, kv,
-    1/tau_v, Ps, Patm, u_max, C1 Kf / sqrt(T), Pcr, 1/(1 - Pcr), r_lin, a, V10, V20, V_dead,
-    x_stop, x_leak, kv u_max, c), with ``a, c`` from :func:`regularization_coefficients`.
-    """
-    gamma = np.atleast_1d(np.asarray(params.gamma, dtype=np.float64))
-    n = gamma.shape[0]
-
-    def col(v: object) -> np.ndarray:
-        return np.broadcast_to(np.asarray(v, dtype=np.float64), (n,))
-
-    c1 = np.sqrt(gamma / col(params.R)
-                 * (2.0 / (gamma + 1.0)) ** ((gamma + 1.0) / (gamma - 1.0)))
-    pcr = col(params.Pcr)
-    lw = col(params.lin_width)
-    r_lin = 1.0 - lw
-    qa, qc = regularization_coefficients(pcr, lw)
-    d = np.empty((n, N_DERIVED))
-    d[:, D_INV_M] = 1.0 / col(params.M)
-    d[:, D_B] = col(params.b)
-    d[:, D_A] = col(params.A)
-    d[:, D_GRT] = gamma * col(params.R) * col(params.T)
-    d[:, D_AG] = col(params.alpha) * gamma
-    d[:, D_KV] = col(params.kv)
-    d[:, D_INV_TAU] = 1.0 / col(params.tau_v)
-    d[:, D_PS] = col(params.Ps)
-    d[:, D_PATM] = col(params.Patm)
-    d[:, D_UMAX] = col(params.u_max)
-    d[:, D_CQ] = c1 * col(params.Kf) / np.sqrt(col(params.T))
-    d[:, D_PCR] = pcr
-    d[:, D_INV_1MPCR] = 1.0 / (1.0 - pcr)
-    d[:, D_RLIN] = r_lin
-    d[:, D_SLOPE] = qa
-    d[:, D_V10] = col(params.V10)
-    d[:, D_V20] = col(params.V20)
-    d[:, D_VDEAD] = col(params.V_dead)
-    d[:, D_XSTOP] = col(params.x_stop)
-    d[:, D_XLEAK] = col(params.x_leak)
-    d[:, D_XVMAX] = col(params.kv) * col(params.u_max)
-    d[:, D_QC] = qc
-    return np.ascontiguousarray(d)
-
-
 def flow_stiffness_bound(params: ParamsLike) -> np.ndarray:
     """Upper bound of the pneumatic flow eigenvalue ``|dP'/dP|`` [1/s], per parameter set.
 
     The slope of eq (6) with respect to a chamber pressure is largest at ``Pd/Pu = 1``, where
     it is ``C1 Kf o a / sqrt(T)`` for an opening ``o`` (``a`` of
-    :func:`regularization_coefficients`); with the largest total opening of a chamber's two
-    edges, ``kv u_max + 2 x_leak``, and the smallest volume ``V_dead``:
+    :func:`~pneu_plant_sim.flow.regularization_coefficients`); with the largest total opening of
+    a chamber's two edges, ``kv u_max + 2 x_leak``, and the smallest volume ``V_dead``:
     ``gamma R T C1 Kf (kv u_max + 2 x_leak) a / (sqrt(T) V_dead)``. 2.63e4 1/s at nominal.
     """
-    d = derived_constants(params)
-    return np.asarray(d[:, D_GRT] * d[:, D_CQ] * (d[:, D_XVMAX] + 2.0 * d[:, D_XLEAK])
-                      * d[:, D_SLOPE] / d[:, D_VDEAD])
+    k = params.derived if isinstance(params, ParamArrays) else kernel_constants(params.as_dict())
+    return np.asarray(k[:, K_GAMMA_R_T] * k[:, K_FLOW_COEFF]
+                      * (k[:, K_XV_MAX] + 2.0 * k[:, K_X_LEAK]) * k[:, K_REG_SLOPE]
+                      / k[:, K_V_DEAD])

@@ -26,8 +26,10 @@ Omitted values, chosen once here (see ``README.md``, "Model and parameters"):
 * ``Patm = 101325 Pa`` (standard atmosphere), ``Ps = 5.0e5 Pa abs``: with a symmetric
   critical-centre valve the null pressure, where supply inflow equals exhaust outflow per unit of
   spool opening, ``Ps phi(P0/Ps) = P0 phi(Patm/P0)`` (eq 6), is then ``P0 = 3.7023 bar``, i.e.
-  Table 1's 3.7 bar. ``P0`` is computed by :func:`null_pressure`, not typed in.
-* ``Kf`` [m] (orifice area per unit spool travel) is derived by :func:`kf_for_flow_gain` so that
+  Table 1's 3.7 bar. ``P0`` is computed by :func:`pneu_plant_sim.flow.null_pressure`, not typed
+  in.
+* ``Kf`` [m] (orifice area per unit spool travel) is derived by
+  :func:`pneu_plant_sim.flow.kf_for_flow_gain` so that
   the linearized flow gain ``Cf = dm1/dxv`` at the nominal operating point (x = 0, P1 = P2 = P0,
   xv = 0) equals Table 1's 13.6 kg/(s m): ``Kf = 0.015809 m``. At the null the supply-side and
   exhaust-side slopes are equal, so ``Cf1 = Cf2 = 13.6`` from either side.
@@ -36,9 +38,9 @@ Omitted values, chosen once here (see ``README.md``, "Model and parameters"):
 * ``V_dead = 1.0e-5 m^3`` (10 cm^3, about 4 % of V10: ports and a short tube): a floor on each
   chamber volume. The paper's ``V10 = 2.64e-4 m^3`` is almost exactly ``A x_stop = 2.65e-4 m^3``,
   i.e. a chamber would vanish at the stop; with the floor ``V1 = max(V10 + A x, V_dead)``.
-* ``lin_width = 0.01``: the subsonic branch of eq (6) is replaced by a straight line to zero flow
-  over the pressure ratios ``1 - lin_width <= Pd/Pu <= 1``; see :func:`pneu_plant_sim.model.
-  flow_ratio_factor`.
+* ``lin_width = 0.01``: the subsonic branch of eq (6) is replaced by a quadratic to zero flow,
+  joined with equal value and slope, over the pressure ratios ``1 - lin_width <= Pd/Pu <= 1``;
+  see :func:`pneu_plant_sim.flow.flow_ratio_factor`.
 * ``x_leak = 0`` (ideal critical-centre valve, Table 1's Cp = 0 at null); a positive value opens
   every metering edge by ``x_leak`` [m] and makes the null pressure an attracting equilibrium.
 """
@@ -54,18 +56,19 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import PlantError
-from .model import c1_constant, derived_constants, flow_ratio_factor
+from .flow import (
+    GAMMA_AIR, LIN_WIDTH, P_CRIT_SANVILLE, R_AIR, T_SUPPLY_K, kf_for_flow_gain, null_pressure)
+from .kernel_constants import kernel_constants
 
 __all__ = [
     'CF_NOMINAL',
     'FIELD_NAMES',
     'PARAM_RANGES',
+    'PARAM_UNITS',
     'UNCERTAIN',
     'ParamArrays',
     'PlantParams',
     'corners',
-    'kf_for_flow_gain',
-    'null_pressure',
     'sample',
     'stack',
 ]
@@ -77,72 +80,13 @@ CF_MIN = 8.0
 #: Table 1 chamber volume range [m^3] (operating-point quantity, see module docstring).
 V_TABLE_MIN = 1.32e-4
 
-_P_ATM = 101325.0
-_P_SUPPLY = 5.0e5
-_P_CR = 0.2
-_LIN_WIDTH = 0.01
-_T = 300.0
-_R = 287.0
-_GAMMA = 1.4
+_P_ATM_PA = 101325.0
+_P_SUPPLY_PA = 5.0e5
 
 
-def null_pressure(Ps: float, Patm: float, Pcr: float = _P_CR,
-                  lin_width: float = _LIN_WIDTH) -> float:
-    """Null pressure of a symmetric critical-centre valve [Pa abs] (eq 6).
 
-    The chamber pressure ``P0`` at which the mass flow per unit opening from supply into the
-    chamber equals the flow from the chamber to atmosphere:
-    ``Ps phi(P0/Ps) = P0 phi(Patm/P0)``.
-
-    Parameters
-    ----------
-    Ps, Patm : float
-        Supply and atmospheric pressure [Pa abs], ``Patm < Ps``.
-    Pcr : float
-        Critical pressure ratio [-] (Sanville: 0.2).
-    lin_width : float
-        Width of the regularized region of eq (6) [-].
-
-    Returns
-    -------
-    float
-        ``P0`` [Pa abs], strictly between ``Patm`` and ``Ps``.
-
-    Examples
-    --------
-    >>> round(null_pressure(5.0e5, 101325.0) / 1e5, 4)
-    3.7023
-    """
-    from scipy.optimize import brentq
-
-    if not (0.0 < Patm < Ps) or not math.isfinite(Ps):
-        raise PlantError(f'need 0 < Patm < Ps, got Patm={Patm!r}, Ps={Ps!r}')
-
-    def balance(p: float) -> float:
-        inflow = Ps * float(flow_ratio_factor(p / Ps, Pcr, lin_width))
-        outflow = p * float(flow_ratio_factor(Patm / p, Pcr, lin_width))
-        return inflow - outflow
-
-    return float(brentq(balance, Patm, Ps, xtol=1e-9, rtol=1e-15))
-
-
-def kf_for_flow_gain(cf: float, Ps: float, P0: float, T: float = _T, gamma: float = _GAMMA,
-                     R: float = _R, Pcr: float = _P_CR, lin_width: float = _LIN_WIDTH) -> float:
-    """Orifice gain Kf [m] that gives the flow gain ``cf`` [kg/(s m)] at the null (eqs 6-7).
-
-    ``Cf = dm1/dxv = C1 Kf Ps phi(P0/Ps) / sqrt(T)`` at ``xv = 0+``, chamber at ``P0``.
-
-    Examples
-    --------
-    >>> round(kf_for_flow_gain(13.6, 5.0e5, null_pressure(5.0e5, 101325.0)), 6)
-    0.015809
-    """
-    phi = float(flow_ratio_factor(P0 / Ps, Pcr, lin_width))
-    return cf * math.sqrt(T) / (c1_constant(gamma, R) * Ps * phi)
-
-
-_P0_NOMINAL = null_pressure(_P_SUPPLY, _P_ATM, _P_CR, _LIN_WIDTH)
-_KF_NOMINAL = kf_for_flow_gain(CF_NOMINAL, _P_SUPPLY, _P0_NOMINAL)
+_P0_NOMINAL = null_pressure(_P_SUPPLY_PA, _P_ATM_PA, P_CRIT_SANVILLE, LIN_WIDTH)
+_KF_NOMINAL = kf_for_flow_gain(CF_NOMINAL, _P_SUPPLY_PA, _P0_NOMINAL)
 
 
 #: Valid range (inclusive) of every field, for validation and ROS parameter descriptors.
@@ -171,7 +115,8 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     'lin_width': (1.0e-4, 0.1),   # [-]
 }
 
-_UNITS: dict[str, str] = {
+#: Unit of every field, for messages and ROS parameter descriptions.
+PARAM_UNITS: dict[str, str] = {
     'M': 'kg', 'b': 'N s/m', 'A': 'm^2', 'R': 'J/(kg K)', 'T': 'K', 'gamma': '-', 'alpha': '-',
     'kv': 'm/V', 'tau_v': 's', 'Ps': 'Pa abs', 'Patm': 'Pa abs', 'u_max': 'V', 'Kf': 'm',
     'Pcr': '-', 'V10': 'm^3', 'V20': 'm^3', 'V_dead': 'm^3', 'x_stop': 'm', 'P0': 'Pa abs',
@@ -232,17 +177,17 @@ class PlantParams:
     M: float = 1.91
     b: float = 70.0
     A: float = 10.6e-4
-    R: float = _R
-    T: float = _T
-    gamma: float = _GAMMA
+    R: float = R_AIR
+    T: float = T_SUPPLY_K
+    gamma: float = GAMMA_AIR
     alpha: float = 0.89
     kv: float = 0.25e-3
     tau_v: float = 4.2e-3
-    Ps: float = _P_SUPPLY
-    Patm: float = _P_ATM
+    Ps: float = _P_SUPPLY_PA
+    Patm: float = _P_ATM_PA
     u_max: float = 10.0
     Kf: float = _KF_NOMINAL
-    Pcr: float = _P_CR
+    Pcr: float = P_CRIT_SANVILLE
     V10: float = 2.64e-4
     V20: float = 2.64e-4
     V_dead: float = 1.0e-5
@@ -250,14 +195,14 @@ class PlantParams:
     P0: float = _P0_NOMINAL
     x_init: float = 0.0
     x_leak: float = 0.0
-    lin_width: float = _LIN_WIDTH
+    lin_width: float = LIN_WIDTH
 
     @classmethod
     def nominal(cls) -> 'PlantParams':
         """Table 1 nominal values with the omitted ones (the field defaults).
 
-        ``P0`` and ``Kf`` are computed at import by :func:`null_pressure` and
-        :func:`kf_for_flow_gain`, not typed in.
+        ``P0`` and ``Kf`` are computed at import by :func:`~pneu_plant_sim.flow.null_pressure`
+        and :func:`~pneu_plant_sim.flow.kf_for_flow_gain`, not typed in.
 
         Examples
         --------
@@ -293,7 +238,7 @@ class PlantParams:
                 raise PlantError(f'{name} = {value!r} is not a real number')
             if not math.isfinite(value) or not lo <= value <= hi:
                 raise PlantError(
-                    f'{name} = {value!r} [{_UNITS[name]}] is outside [{lo!r}, {hi!r}]')
+                    f'{name} = {value!r} [{PARAM_UNITS[name]}] is outside [{lo!r}, {hi!r}]')
         # PARAM_RANGES alone guarantee Patm < Ps and Pcr + lin_width < 1.
         if not self.Patm <= self.P0 <= self.Ps:
             raise PlantError(
@@ -388,9 +333,9 @@ def sample(n: int, rng: np.random.Generator | int | None = None,
 class ParamArrays:
     """Structure of arrays of B parameter sets: every field of :class:`PlantParams`, shape (B,).
 
-    Build with :func:`stack`. ``derived`` holds the per-set constants of the fast integrator
-    (shape (B, N_DERIVED), see :func:`pneu_plant_sim.model.derived_constants`), ``derived_t``
-    its transpose (N_DERIVED, B), C-contiguous, for the batched kernel.
+    Build with :func:`stack`. ``derived`` holds the per-set constants of the compiled kernels
+    (shape (B, N_CONSTANTS), see :func:`pneu_plant_sim.kernel_constants.kernel_constants`),
+    ``derived_t`` its transpose (N_CONSTANTS, B), C-contiguous, the table the kernels read.
     """
 
     M: np.ndarray
@@ -419,7 +364,7 @@ class ParamArrays:
     derived_t: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        d = derived_constants(self)
+        d = kernel_constants({k: getattr(self, k) for k in FIELD_NAMES})
         object.__setattr__(self, 'derived', d)
         object.__setattr__(self, 'derived_t', np.ascontiguousarray(d.T))
 

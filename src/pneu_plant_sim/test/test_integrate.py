@@ -10,13 +10,15 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 from scipy.optimize import curve_fit
 
+from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.errors import PlantError
+from pneu_plant_sim.flow import null_pressure
 from pneu_plant_sim.integrate import (
-    Disturbance, PlantStepper, SensorModel, choose_substeps, simulate, step_batch,
-    step_batch_numpy)
+    PlantStepper, choose_substeps, simulate, step_batch, step_batch_numpy)
 from pneu_plant_sim.linear import jacobian, operating_point, spring_mode
 from pneu_plant_sim.model import P1, P2, V, X, XV, initial_state
-from pneu_plant_sim.params import PlantParams, corners, null_pressure, sample, stack
+from pneu_plant_sim.params import PlantParams, corners, sample, stack
+from pneu_plant_sim.sensor import SensorModel
 
 NOM = PlantParams.nominal()
 SCALE = np.array([1e-3, 1e-2, 1e2, 1e2, 1e-9])   # [m, m/s, Pa, Pa, m] comparison scale

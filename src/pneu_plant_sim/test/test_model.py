@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from pneu_plant_sim.errors import PlantError
+from pneu_plant_sim.flow import c1_constant, flow_ratio_factor, regularization_coefficients
 from pneu_plant_sim.integrate import simulate
 from pneu_plant_sim.model import (
-    FD_MAX, N_STATE, P1, P2, V, X, XV, c1_constant, chamber_flows, chamber_volumes,
-    flow_ratio_factor, initial_state, mass_flow, project, regularization_coefficients, rhs)
+    FD_MAX, N_STATE, P1, P2, V, X, XV, chamber_flows, chamber_volumes, initial_state, mass_flow,
+    project, rhs)
 from pneu_plant_sim.params import PlantParams, sample, stack
 
 NOM = PlantParams.nominal()

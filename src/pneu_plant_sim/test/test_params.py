@@ -7,15 +7,20 @@ import math
 import numpy as np
 import pytest
 
+import pneu_plant_sim.disturbance
+import pneu_plant_sim.driver.latency
+import pneu_plant_sim.driver.lockstep
+import pneu_plant_sim.driver.watchdog
+import pneu_plant_sim.flow
 import pneu_plant_sim.integrate
 import pneu_plant_sim.linear
-import pneu_plant_sim.model
 import pneu_plant_sim.params
+import pneu_plant_sim.sensor
 from pneu_plant_sim.errors import PlantError
-from pneu_plant_sim.model import c1_constant, flow_ratio_factor
+from pneu_plant_sim.flow import c1_constant, flow_ratio_factor, kf_for_flow_gain, null_pressure
 from pneu_plant_sim.params import (
-    CF_NOMINAL, FIELD_NAMES, PARAM_RANGES, UNCERTAIN, ParamArrays, PlantParams, corners,
-    kf_for_flow_gain, null_pressure, sample, stack)
+    CF_NOMINAL, FIELD_NAMES, PARAM_RANGES, UNCERTAIN, ParamArrays, PlantParams, corners, sample,
+    stack)
 
 
 def test_nominal_table1_values():
@@ -165,8 +170,10 @@ def test_stack_rejects_empty_and_foreign_items():
         stack([PlantParams.nominal(), 'x'])
 
 
-@pytest.mark.parametrize('module', [pneu_plant_sim.params, pneu_plant_sim.model,
-                                    pneu_plant_sim.integrate, pneu_plant_sim.linear])
+@pytest.mark.parametrize('module', [
+    pneu_plant_sim.params, pneu_plant_sim.flow, pneu_plant_sim.integrate, pneu_plant_sim.linear,
+    pneu_plant_sim.disturbance, pneu_plant_sim.sensor, pneu_plant_sim.driver.watchdog,
+    pneu_plant_sim.driver.lockstep, pneu_plant_sim.driver.latency])
 def test_module_docstring_examples(module):
     """The doctest examples of the core modules hold."""
     result = doctest.testmod(module)

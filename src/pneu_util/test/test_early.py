@@ -85,3 +85,27 @@ def test_shutdown_signals_adopt_a_recorded_signal() -> None:
     finally:
         for sig, handler in before.items():
             signal.signal(sig, handler)
+
+
+def test_lazy_exports_import_on_first_use() -> None:
+    """A lazily re-exported name resolves to the module's object; unknown names fail."""
+    import pytest
+
+    from pneu_util.lazy import lazy_exports
+
+    getattr_, dir_ = lazy_exports('pneu_util', {'stamp_ns': '.stamps', 'dedent': 'textwrap'})
+    from pneu_util.stamps import stamp_ns
+
+    assert getattr_('stamp_ns') is stamp_ns and getattr_('dedent') is textwrap.dedent
+    assert dir_() == ['dedent', 'stamp_ns']
+    with pytest.raises(AttributeError, match="'pneu_util' has no attribute 'nope'"):
+        getattr_('nope')
+
+
+def test_entry_modules_import_no_core() -> None:
+    """Importing a console entry module imports neither numpy nor rclpy (pneu_util.early)."""
+    code = ('import sys, pneu_plant_sim.entry, it2flc_controller.entry, ca_tuner.entry, '
+            'pneu_bringup.entry\nprint(sorted({"numpy", "rclpy"} & set(sys.modules)))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'

@@ -1,0 +1,244 @@
+"""Timing of a bag replay: when each recorded message is due, without ROS.
+
+The ``replay_bag`` node (:mod:`ca_tuner.ros.replay_node`) publishes what :func:`replay_plan` lists,
+each message when the :class:`ReplayClock` reaches its :attr:`PlanItem.due_ns` (record time).
+Replay time 0 is the log time ``origin + start_offset``; at a constant rate, a message logged
+at ``t`` is due at ``(t - origin - offset) / rate`` of wall time (:func:`replay_schedule`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ca_tuner.bags.io import BagMessages
+from ca_tuner.errors import BagError, TunerError
+
+#: ``--topics`` choices -> relative topic names replayed, in tie-breaking order
+TOPIC_CHOICES: dict[str, tuple[str, ...]] = {
+    'setpoint': ('setpoint',),
+    'state': ('state',),
+    'both': ('setpoint', 'state'),
+}
+
+
+class Schedule(NamedTuple):
+    """Due times of one pass over a stream of messages.
+
+    Attributes
+    ----------
+    index : np.ndarray
+        Indices into the log times of the messages replayed, in order [-].
+    due_ns : np.ndarray
+        Time after the replay's start at which each is due [ns], non-decreasing (int64).
+    duration_ns : int
+        Length of one pass, from replay time 0 to the end of the record [ns]; the next pass of
+        a looped replay starts there.
+    """
+
+    index: np.ndarray
+    due_ns: np.ndarray
+    duration_ns: int
+
+
+class PlanItem(NamedTuple):
+    """One message of a replay: due time [ns], relative topic name, rosbags message."""
+
+    due_ns: int
+    topic: str
+    msg: Any
+
+
+def check_rate(rate: float) -> float:
+    """Return ``rate`` as a float if it is a finite factor > 0, else raise :class:`TunerError`."""
+    try:
+        value = float(rate)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        msg = f'rate must be a finite factor > 0, got {rate!r}'
+        raise TunerError(msg)
+    return value
+
+
+def replay_schedule(
+    log_times_ns: Sequence[int] | np.ndarray,
+    rate: float = 1.0,
+    *,
+    start_offset_s: float = 0.0,
+    origin_ns: int | None = None,
+    end_ns: int | None = None,
+    carry_in: bool = False,
+) -> Schedule:
+    """When each message of a recorded stream is due in a replay at ``rate`` times real time.
+
+    Parameters
+    ----------
+    log_times_ns : sequence of int
+        Log times of the stream [ns], non-decreasing.
+    rate : float
+        Speed factor [-]: 2.0 replays twice as fast (every gap halved).
+    start_offset_s : float
+        Skip this much of the record [s of log time], measured from ``origin_ns``.
+    origin_ns : int, optional
+        Log time of the record's start [ns] (default: the first log time). Give the earliest
+        log time of all streams to keep several streams aligned.
+    end_ns : int, optional
+        Log time of the record's end [ns] (default: the last log time); sets ``duration_ns``.
+    carry_in : bool
+        Also replay the last message logged before the start, due at 0: the value in force at
+        the offset (a held setpoint). Skipped if another message is logged exactly at the start.
+
+    Returns
+    -------
+    Schedule
+        ``due_ns = round((t - origin_ns - offset) / rate)`` of every message logged at or after
+        the start, and ``duration_ns = round((end_ns - origin_ns - offset) / rate)``.
+
+    Raises
+    ------
+    TunerError
+        For a bad rate, a negative or non-finite offset, unsorted log times, or a start beyond
+        the end of the record.
+
+    Examples
+    --------
+    >>> s = replay_schedule([0, 200_000_000, 300_000_000], rate=2.0)
+    >>> s.due_ns.tolist(), s.duration_ns
+    ([0, 100000000, 150000000], 150000000)
+    """
+    rate = check_rate(rate)
+    if not (math.isfinite(start_offset_s) and start_offset_s >= 0.0):
+        msg = f'start offset must be a finite time >= 0 s, got {start_offset_s!r}'
+        raise TunerError(msg)
+    t = np.asarray(log_times_ns, dtype=np.int64)
+    if t.ndim != 1:
+        msg = f'log times must be one-dimensional, got shape {t.shape!r}'
+        raise TunerError(msg)
+    if np.any(np.diff(t) < 0):
+        msg = 'log times must be non-decreasing'
+        raise TunerError(msg)
+    if origin_ns is None:
+        origin_ns = int(t[0]) if t.size else 0
+    if end_ns is None:
+        end_ns = int(t[-1]) if t.size else origin_ns
+    start_ns = int(origin_ns) + round(start_offset_s * 1e9)
+    if start_ns > end_ns:
+        msg = (f'start offset {start_offset_s!r} s is beyond the end of the record '
+               f'({(end_ns - origin_ns) * 1e-9!r} s)')
+        raise TunerError(msg)
+    first = int(np.searchsorted(t, start_ns, side='left'))
+    index = np.arange(first, t.size)
+    if carry_in and first > 0 and not (first < t.size and t[first] == start_ns):
+        index = np.concatenate(([first - 1], index))
+    rel = np.maximum(t[index] - start_ns, 0)
+    due = np.round(rel / rate).astype(np.int64)
+    return Schedule(index=index, due_ns=due, duration_ns=round((end_ns - start_ns) / rate))
+
+
+class ReplayClock:
+    """Record time [ns] of a replay as a function of steady wall time, at a changeable rate.
+
+    Record time is the time axis of :func:`replay_plan` (log time since the replay's start);
+    it runs ``rate`` times as fast as the wall clock. Changing the rate re-anchors the clock at
+    the moment of the change, so what has been replayed stays replayed and what is ahead is
+    stretched or compressed from there on.
+
+    Parameters
+    ----------
+    rate : float
+        Speed factor [-].
+    start_wall_ns : int
+        Wall time of record time 0 [ns] (e.g. ``time.monotonic_ns()``).
+
+    Examples
+    --------
+    >>> clock = ReplayClock(2.0, start_wall_ns=1_000)
+    >>> clock.wall_ns(400), clock.record_ns(1_100)
+    (1200, 200)
+    >>> clock.set_rate(1.0, wall_ns=1_100)
+    >>> clock.wall_ns(400)
+    1300
+    """
+
+    def __init__(self, rate: float, start_wall_ns: int) -> None:
+        self.rate = check_rate(rate)
+        self._wall0 = int(start_wall_ns)
+        self._record0 = 0
+
+    def record_ns(self, wall_ns: int) -> int:
+        """Record time [ns] reached at wall time ``wall_ns`` [ns]."""
+        return self._record0 + round((int(wall_ns) - self._wall0) * self.rate)
+
+    def wall_ns(self, record_ns: int) -> int:
+        """Wall time [ns] at which record time ``record_ns`` [ns] is due."""
+        return self._wall0 + round((int(record_ns) - self._record0) / self.rate)
+
+    def set_rate(self, rate: float, wall_ns: int) -> None:
+        """Run at ``rate`` from wall time ``wall_ns`` [ns] on; raises TunerError for a bad rate."""
+        rate = check_rate(rate)
+        self._record0 = self.record_ns(wall_ns)
+        self._wall0 = int(wall_ns)
+        self.rate = rate
+
+
+def replay_plan(
+    bag: BagMessages, topics: str = 'setpoint', *, start_offset_s: float = 0.0
+) -> tuple[list[PlanItem], int]:
+    """The messages of one replay pass of ``bag`` at rate 1, in publishing order.
+
+    Time 0 is the earliest log time of any episode topic of the bag (not only the replayed
+    ones), so that a setpoint recorded 0.2 s into a run is replayed 0.2 s after the start; the
+    pass ends at the latest log time of any episode topic. Setpoints are held values: with a
+    start offset, the setpoint in force at the offset is replayed first, at 0. Messages due at
+    the same time keep their log order, setpoints before states.
+
+    Parameters
+    ----------
+    bag : BagMessages
+        The bag's episode topics (:func:`~ca_tuner.bags.io.read_messages`).
+    topics : {'setpoint', 'state', 'both'}
+        What to replay.
+    start_offset_s : float
+        Skip this much of the record [s].
+
+    Returns
+    -------
+    list of PlanItem, int
+        The items, and the duration of the pass [ns] at rate 1.
+
+    Raises
+    ------
+    BagError
+        If the bag has no messages on the replayed topics.
+    TunerError
+        For an unknown ``topics`` or a bad offset (see :func:`replay_schedule`).
+    """
+    if topics not in TOPIC_CHOICES:
+        msg = f'topics must be one of {sorted(TOPIC_CHOICES)}, got {topics!r}'
+        raise TunerError(msg)
+    names = TOPIC_CHOICES[topics]
+    if not any(bag.topics.get(name) for name in names):
+        where = ', '.join(f'{bag.namespace}/{name}' for name in names)
+        msg = f'bag {str(bag.path)!r} has no messages on {where}'
+        raise BagError(msg)
+    every = [lt for msgs in bag.topics.values() for lt, _ in msgs]
+    origin, end = min(every), max(every)
+    items: list[tuple[int, int, int, PlanItem]] = []
+    duration = 0
+    for rank, name in enumerate(names):
+        stream = bag.topics.get(name) or []
+        sched = replay_schedule([lt for lt, _ in stream], 1.0, start_offset_s=start_offset_s,
+                                origin_ns=origin, end_ns=end, carry_in=name == 'setpoint')
+        duration = sched.duration_ns
+        for i, due in zip(sched.index.tolist(), sched.due_ns.tolist()):
+            items.append((due, rank, i, PlanItem(due, name, stream[i][1])))
+    items.sort(key=lambda item: item[:3])
+    return [item[3] for item in items], duration
+
+
+__all__ = ['PlanItem', 'ReplayClock', 'Schedule', 'TOPIC_CHOICES', 'check_rate', 'replay_plan',
+           'replay_schedule']

@@ -1,0 +1,95 @@
+"""``tune_offline``: tune the controller gains against the plant core, without ROS.
+
+The command line of :func:`ca_tuner.tuning.offline.run_offline` (outputs, checkpoint and
+default bounds are described there). Exit codes: 0 success, 2 bad arguments (a one-line
+message, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ca_tuner.errors import TunerError
+from ca_tuner.scoring.cost import MODES, CostWeights
+from ca_tuner.tuning.offline import RUN_KEYS, run_offline
+
+__all__ = ['build_parser', 'main']
+
+
+# -------------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line parser of ``tune_offline``."""
+    p = argparse.ArgumentParser(
+        prog='tune_offline',
+        description='Tune the IT2-FLC (or t1 / pid baseline) gains offline with the cultural '
+                    'algorithm against the plant core (batched closed loop, no ROS).')
+    p.add_argument('--out', default='out/tune', help='output folder (default: %(default)s)')
+    p.add_argument('--controller-type', choices=('it2', 't1', 'pid'), default=None,
+                   help='controller type (default: the base params, else it2)')
+    p.add_argument('--mode', choices=MODES, default='nominal',
+                   help='nominal plant, or worst / mean over the 32 Table 1 corners')
+    p.add_argument('--population', type=int, default=20, help='CA population (Table 3: 20)')
+    p.add_argument('--iterations', type=int, default=50, help='CA generations (Table 3: 50)')
+    p.add_argument('--alpha', type=float, default=0.3, help='CA step scale (Table 3: 0.3)')
+    p.add_argument('--beta', type=float, default=0.5,
+                   help='CA probability of situational influence (Table 3: 0.5)')
+    p.add_argument('--acceptance', type=float, default=0.35,
+                   help='CA accepted fraction (Table 3: 0.35)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (default: %(default)s)')
+    p.add_argument('--step', type=float, default=0.1, help='step size [m] (default 0.1)')
+    p.add_argument('--t-end', type=float, default=3.0, help='run length [s] (default 3)')
+    p.add_argument('--bounds', nargs='+', action='extend', default=[], metavar='NAME=LO:HI',
+                   help='override search bounds, e.g. Kp=1:20 Ka=2:50')
+    p.add_argument('--vars', default='Kp,Kd,Ka',
+                   help='decision variables, comma separated (default: %(default)s; e.g. '
+                        'Kp,Kd,Ka,k_pf or e_sigma_upper[1])')
+    p.add_argument('--base-params', default=None, metavar='YAML',
+                   help='controller parameter file to start from (ROS 2 params YAML)')
+    p.add_argument('--baselines', action='store_true',
+                   help='also run random search and scipy DE with the same evaluation budget')
+    p.add_argument('--resume', action='store_true',
+                   help='continue from OUT/checkpoint.json (its settings are used)')
+    p.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
+    p.add_argument('--ise-only', action='store_true',
+                   help="the paper's plain ISE (eq 20): no overshoot / saturation / sse "
+                        'penalties (failures still capped)')
+    w = CostWeights()
+    p.add_argument('--w-overshoot', type=float, default=w.overshoot,
+                   help='overshoot penalty weight [s] (default %(default)s)')
+    p.add_argument('--overshoot-allow', type=float, default=w.overshoot_allow,
+                   help='overshoot allowance [fraction] (default %(default)s)')
+    p.add_argument('--w-saturation', type=float, default=w.saturation,
+                   help='saturation share penalty weight [s] (default %(default)s)')
+    p.add_argument('--w-sse', type=float, default=w.sse,
+                   help='steady-state error penalty weight [s] (default %(default)s)')
+    p.add_argument('--stop-after', type=int, default=None, metavar='N',
+                   help='stop after N generations in this invocation, keep the checkpoint '
+                        '(continue with --resume)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return p
+
+
+# ---------------------------------------------------------------------------------- main
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``tune_offline`` (see ``tune_offline --help``); returns the exit code."""
+    parser = build_parser()
+    try:
+        ns = parser.parse_args(argv)
+    except SystemExit as err:  # argparse: 2 on bad arguments, 0 for --help
+        return int(err.code or 0)
+    settings = None if ns.resume else {k: getattr(ns, k) for k in RUN_KEYS}
+    try:
+        return run_offline(Path(ns.out), settings, resume=ns.resume,
+                           base_params_file=ns.base_params, baselines=ns.baselines,
+                           plots=not ns.no_plots, progress=not ns.no_progress,
+                           stop_after=ns.stop_after)
+    except TunerError as err:
+        print(f'tune_offline: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,34 @@
+"""The evaluation layer: the paper's experiments on the plant core and the ``evaluate`` report
+(experiments, limits and linear analysis, figures, Markdown). No ROS.
+
+The public names are re-exported here and imported on first use (PEP 562,
+:mod:`pneu_util.lazy`), so that importing
+one module of the layer does not import the others.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from pneu_util.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from ca_tuner.evaluation.common import Budget, PAPER_TABLE5
+    from ca_tuner.evaluation.analysis import (bang_bang_limit, disturbance_recovery,
+                                              linearize_controller, loop_tf)
+    from ca_tuner.evaluation.report import run_evaluation
+
+_EXPORTS = {
+    'Budget': 'ca_tuner.evaluation.common',
+    'PAPER_TABLE5': 'ca_tuner.evaluation.common',
+    'bang_bang_limit': 'ca_tuner.evaluation.analysis',
+    'disturbance_recovery': 'ca_tuner.evaluation.analysis',
+    'linearize_controller': 'ca_tuner.evaluation.analysis',
+    'loop_tf': 'ca_tuner.evaluation.analysis',
+    'run_evaluation': 'ca_tuner.evaluation.report',
+}
+
+__all__ = ['Budget', 'PAPER_TABLE5', 'bang_bang_limit', 'disturbance_recovery',
+           'linearize_controller', 'loop_tf', 'run_evaluation']
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -1,0 +1,276 @@
+"""The Markdown text of the ``evaluate`` report (``report.md``) from the report record."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from ca_tuner.evaluation.common import PRIMARY, PRIMARY_MODE, fmt, slot_label, to_float
+
+__all__ = ['markdown_report']
+
+# ------------------------------------------------------------------------- markdown
+def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+    return '\n'.join(lines) + '\n'
+
+
+def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
+    """The report text; every figure is read from ``rep`` (the JSON written beside it)."""
+    b = rep['budget']
+    primary = [k for k in order if k.endswith(PRIMARY_MODE)]
+    md: list[str] = []
+    add = md.append
+    add('# pneu-servo evaluation report\n')
+    add(f'Generated {rep["generated_utc"]} by `{" ".join(rep["command"])}` '
+        f'({"QUICK smoke-test budgets" if rep["quick"] else "full budgets"}), seed '
+        f'{rep["seed"]}, in {rep["wall_time_s"]["total"]:.1f} s wall on '
+        f'{rep["machine"]["platform"]}. Every number below comes from this run and is in '
+        '`report.json`; the traces behind the step figures are in `data/*.npz`, the tuned '
+        'gains in `data/*.yaml` (ROS parameter files for the controller node).\n')
+    add('Plant: the corrected nonlinear model of `pneu_plant_sim` (Table 1 nominal, 5 bar abs '
+        'supply, +-10 V critical-centre valve, 1 ms control period, RK4). Controllers: '
+        '`it2flc_controller` (IT2-FLC, its type-1 counterpart, PID with anti-windup).\n')
+
+    # targets first: the summary
+    add('## Targets\n')
+    add(f'For `{PRIMARY}` ({slot_label(PRIMARY)}), 0.1 m step from mid-stroke. Judged from the '
+        'measured figures of this run.\n')
+    rows = []
+    for t in rep['targets']:
+        rows.append([t['id'], t['description'], f'{t["comparison"]} {fmt(t["threshold"])} '
+                     f'{t["unit"]}', f'{fmt(t["measured"], 4)} {t["unit"]}',
+                     '**met**' if t['met'] else '**missed**'])
+    add(_table(['target', 'what', 'required', 'measured', 'result'], rows))
+
+    # 1
+    ol = rep['open_loop']
+    add('## 1. Open loop (paper Fig 6)\n')
+    add(f'![open loop](open_loop.png)\n\nWithout a controller the axis is an integrator (a '
+        f'critical-centre valve passes flow, not pressure, per volt) with the lightly damped '
+        f'pneumatic spring on top: a {ol["step_voltage_v"]} V step runs at '
+        f'{fmt(ol["step_mean_velocity_m_s"])} m/s ({fmt(ol["step_velocity_per_volt_m_s_v"])} '
+        f'm/s per V; linear model {fmt(ol["linear_velocity_per_volt_m_s_v"])}) into the end '
+        f'stop after {fmt(ol["time_to_end_stop_s"])} s; a {ol["pulse_voltage_v"]} V, '
+        f'{fmt(ol["pulse_duration_s"] * 1e3)} ms pulse leaves the piston '
+        f'{fmt(ol["pulse_final_displacement_m"] * 1e3)} mm away, ringing at '
+        f'{fmt(ol["pulse_ringing_frequency_hz"])} Hz with damping '
+        f'{fmt(ol["pulse_ringing_damping"])} (linear spring mode '
+        f'{fmt(ol["linear_spring_frequency_hz"])} Hz, {fmt(ol["linear_spring_damping"])}). '
+        'The paper calls its Fig 6 "unstable with high oscillation"; on this model it is '
+        'marginally stable (integrator) and oscillatory.\n')
+
+    # 2
+    add('## 2. Tuning: CA convergence (Fig 7) and the tuned gains (Table 4)\n')
+    w = rep['cost']['weights']
+    add(f'Cultural algorithm (Table 3: beta 0.5, alpha 0.3, acceptance 0.35), population '
+        f'{b["population"]}, {b["iterations"]} iterations, started from the controller '
+        f'defaults, for each of 3 controllers x 2 structures x 2 costs = 12 tunings. '
+        f'**One cost for all**: `{rep["cost"]["definition"]}` with w_os = {w["overshoot"]} s, '
+        f'a_os = {w["overshoot_allow"]} (no overshoot allowance: the paper claims none), '
+        f'w_sat = {w["saturation"]} s, w_sse = {w["sse"]} s, failures (end stop, divergence) '
+        f'{w["failure"]:g}; tuning episodes {b["tune_t_end_s"]} s, evaluation runs '
+        f'{b["step_t_end_s"]} s. *nominal*: the nominal plant; *worst* (robust): the maximum '
+        f'over {b["robust_corners"]} of the 32 Table 1 corners'
+        f'{" (all)" if b["robust_corners"] >= 32 else " (every 8th: a quick-mode reduction)"}'
+        ', its initial population holding the defaults and the nominal-tuned gains. Chosen '
+        'because the budget allows both: a robust tuning costs ~1 min here, a nominal one a '
+        'few seconds. The robust-tuned controllers are the primary ones in sections 3-9. Decision '
+        'variables: Kp, Kd, Ka (paper structure), + k_pf (pressure feedback); the PID also '
+        'tunes Ki. Bounds: `tune_offline.DEFAULT_BOUNDS`.\n')
+    add('![convergence](convergence.png)\n')
+    rows = []
+    for key in order:
+        t = rep['tuning'][key]
+        x = t['x']
+        rows.append([f'`{key}`', fmt(x.get('Kp'), 4), fmt(x.get('Kd'), 4),
+                     fmt(x.get('Ka'), 4), fmt(x.get('Ki'), 4) if 'Ki' in x else '-',
+                     fmt(x.get('k_pf'), 4) if 'k_pf' in x else '0', fmt(t['cost_m2s'], 4),
+                     str(t['nfev']), fmt(t['wall_s'], 3),
+                     'this run' if t['source'] == 'tuned in this run' else 'loaded'])
+    add(_table(['controller', 'Kp [1/m]', 'Kd [s/m]', 'Ka [V]', 'Ki [1/(m s)]', 'k_pf [V/N]',
+                'cost [m^2 s]', 'evals', 'wall [s]', 'source'], rows))
+    add('Paper Table 4: Kp = 3.999, Kd = 0.629, Ka = 6.899 in its own (unstated) scaling; ours '
+        'scale e and de onto the universe [-1, 1] (controller README), so the numbers are not '
+        'comparable one to one.\n')
+
+    # 3
+    add('## 3. Optimal step (Figs 8, 9)\n')
+    for name, sec in rep['steps'].items():
+        add(f'![{name}]({name}.png)\n')
+    for name, sec in rep['steps'].items():
+        add(f'**{name.replace("_", " ")}** (nominal plant, from mid-stroke, {sec["t_end_s"]} s; '
+            f'traces `{sec["trace_file"]}`):\n')
+        rows = []
+        for key in order:
+            m = sec['controllers'][key]
+            rows.append([f'`{key}`', fmt(m['rise_time_s'], 3, 1e3),
+                         fmt(m['settling_time_s'], 3, 1e3), fmt(m['overshoot_pct']),
+                         fmt(m['steady_state_error_m'], 3, 1e3), fmt(m['ise_m2s']),
+                         fmt(m['effort_v2s']), fmt(m['saturation_share']),
+                         fmt(m['cost_m2s'])])
+        add(_table(['controller', 'rise [ms]', '2 % settling [ms]', 'overshoot [%]',
+                    'ss error [mm]', 'ISE [m^2 s]', 'effort [V^2 s]', 'sat share',
+                    'cost [m^2 s]'], rows))
+
+    # 4
+    add('## 4. Trajectory tracking (Fig 10)\n')
+    add('![tracking](tracking.png)\n')
+    tr = rep['tracking']
+    rows = []
+    for key in order:
+        rows.append([f'`{key}`'] + [fmt(tr[n]['controllers'][key][f], 3, 1e3)
+                                    for n in ('scurve', 'sine') for f in ('rms_m', 'peak_m')])
+    sc, si = tr['scurve']['profile'], tr['sine']['profile']
+    add(f'S-curve: minimum-jerk {sc["size"]} m in {sc["duration"]} s from t = {sc["time"]} s; '
+        f'sine: {si["size"]} m amplitude, {si["frequency"]} Hz, from t = 0 (a setpoint velocity '
+        'jump at the start). The controllers get no feed-forward.\n')
+    add(_table(['controller', 'S-curve RMS [mm]', 'S-curve peak [mm]', 'sine RMS [mm]',
+                'sine peak [mm]'], rows))
+
+    # 5
+    d = rep['disturbance']
+    add('## 5. Disturbance rejection (Figs 11, 12)\n')
+    add(f'The paper applies a disturbance of "15 % of the desired input" at t = 7 s without '
+        f'saying of what. Its disturbance enters eq (2) as a force (Fd), and a force cannot be '
+        f'a percentage of a position setpoint, so we read it as 15 % of the actuator\'s static '
+        f'force range, the largest force the piston can hold: A (Ps - Patm) = '
+        f'{fmt(d["static_force_range_n"], 4)} N, so Fd = {fmt(d["force_n"], 4)} N '
+        f'(opposing extension), i.e. a pressure difference of '
+        f'{fmt(d["force_n"] / rep["plant"]["nominal"]["A"] / 1e5)} bar. The axis holds '
+        f'0.1 m; the load steps at t = {d["step_time_s"]:g} s'
+        f'{"" if d["step_time_s"] == 7.0 else " (quick mode: earlier, same physics)"}; run '
+        f'{d["t_end_s"]:g} s. Recovery time: last exit from the 2 % band '
+        f'(+-{fmt(d["band_m"] * 1e3)} mm, 2 % of the step) after the load step, 0 if it never '
+        f'leaves it; residual error: mean |e| over the last {d["residual_window_s"]} s. '
+        'Corners: the same test on the 32 Table 1 corners (max shown).\n')
+    add('![disturbance](disturbance.png)\n')
+    rows = []
+    for key in order:
+        c = d['controllers'][key]
+        rows.append([f'`{key}`', fmt(c['peak_deviation_m'], 3, 1e3),
+                     fmt(c['recovery_time_s'], 3, 1e3), fmt(c['residual_error_m'], 3, 1e3),
+                     fmt(c['corners_recovery_time_s']['max'], 3, 1e3),
+                     fmt(c['corners_peak_deviation_m']['max'], 3, 1e3)])
+    add(_table(['controller', 'peak deviation [mm]', 'recovery [ms]', 'residual [mm]',
+                'corners: max recovery [ms]', 'corners: max peak [mm]'], rows))
+
+    # 6
+    v = rep['variation']
+    add('## 6. Parameter variation (Fig 13)\n')
+    add(f'0.1 m step on all {v["n_corners"]} Table 1 corners (M, b, tau_v, Cf via Kf, '
+        f'operating position x_init) and {v["n_samples"]} uniform random samples (seed '
+        f'{v["sample_seed"]}); min / median / max over all {v["n_corners"] + v["n_samples"]} '
+        'plants.\n')
+    add('![variation](variation.png)\n')
+    rows = []
+    for key in order:
+        s = v['controllers'][key]['spread_all']
+
+        def mmm(metric: str, scale: float = 1.0) -> str:
+            return ' / '.join(fmt(s[metric][q], 3, scale) for q in ('min', 'median', 'max'))
+
+        rows.append([f'`{key}`', mmm('rise_time_s', 1e3), mmm('settling_time_s', 1e3),
+                     mmm('overshoot_pct'), mmm('steady_state_error_m', 1e3), mmm('cost_m2s'),
+                     str(v['controllers'][key]['failed_plants'])])
+    add(_table(['controller', 'rise [ms]', 'settling [ms]', 'overshoot [%]', 'ss error [mm]',
+                'cost [m^2 s]', 'failed'], rows))
+    add('(Box plot: a run that has not settled is drawn at the run length. *failed*: end stop, '
+        'divergence or a limit cycle larger than half the step.)\n')
+    beaten = [k for k, v2 in v['robust_beaten_by_nominal'].items() if v2]
+    if beaten:
+        add('**Tuner shortfall**: the robust tuning of ' + ', '.join(f'`{k}`' for k in beaten)
+            + ' ended with a higher worst-corner cost than the nominal-tuned controller of the '
+            'same type and structure (which is in its initial population): the worst-case '
+            'landscape defeated the CA within this budget (ca_tuner README, CA "Known weakness"'
+            '), or the evaluation run (longer) differs from the tuning run.\n')
+    else:
+        add('Every robust tuning has a worst-corner cost at most that of its nominal-tuned '
+            'counterpart.\n')
+
+    # 7
+    add('## 7. Table 5 side by side\n')
+    p = rep['table5']['paper']
+    rows = [['paper IT2-FLC', fmt(p['it2_flc']['rise_time_s']),
+             f'< {p["it2_flc"]["settling_time_s_below"]}', 'none', 'paper'],
+            ['paper IT1-FLC [16]', '-', f'< {p["it1_flc"]["settling_time_s_below"]}', 'yes',
+             'paper'],
+            ['paper QFT [6, 27]', '{} - {}'.format(*p['qft']['rise_time_s_range']),
+             '{} - {}'.format(*p['qft']['settling_time_s_range']), '-', 'paper']]
+    for key in order:
+        o = rep['table5']['ours'][key]
+        for where in ('nominal', 'worst_corner'):
+            m = o[where]
+            rows.append([f'`{key}`', fmt(m['rise_time_s']), fmt(m['settling_time_s']),
+                         fmt(m['overshoot_pct']),
+                         'nominal' if where == 'nominal' else f'worst corner `{m["corner"]}`'])
+    add(_table(['controller', 'rise time [s]', '2 % settling [s]', 'overshoot [%]', 'plant'],
+               rows))
+    add('Worst corner: the corner with the highest cost for that controller. The paper\'s '
+        'rise time is 10-90 % presumably; its settling band is not stated.\n')
+
+    # 8
+    lim = rep['physical_limit']
+    add('## 8. The physical limit\n')
+    add('Minimum-time zero-overshoot move of the same 0.1 m step on the nominal plant at '
+        'saturated voltage: +10 V until t1, -10 V until t2 (with 3 or 4 switches: +10 V until '
+        't3, -10 V until t4), then 0 V (closed valve: the piston comes to rest on its trapped '
+        'air). scipy differential evolution over the switching durations (then Nelder-Mead) '
+        'minimizes the 2 % settling time (the controllers\' metric) subject to zero overshoot, '
+        'at 0.1 ms resolution. The limit is the best feasible sequence. With only two '
+        'switches the closed valve leaves the pneumatic spring charged and the piston rings '
+        'past the target, so that search may find no zero-overshoot move at all; it is '
+        'reported anyway.\n')
+    rows = []
+    for name, s in lim['searches'].items():
+        rows.append([name.replace('_', ' '),
+                     ', '.join(f'{x * 1e3:.2f}' for x in s['switching_times_s']),
+                     fmt(s['settling_time_s'], 4, 1e3), fmt(s['rise_time_s'], 3, 1e3),
+                     fmt(s['overshoot_pct']), fmt(s['final_speed_m_s']),
+                     'yes' if s['feasible'] else 'no', str(s['nfev'])])
+    add(_table(['sequence', 'switch times [ms]', '2 % settling [ms]', 'rise [ms]',
+                'overshoot [%]', 'final speed [m/s]', 'feasible', 'simulations'], rows))
+    add(f'**Limit: {fmt(lim["limit_settling_time_s"], 4, 1e3)} ms.** Settling time of each '
+        'controller (0.1 m, nominal) as a multiple of it:\n')
+    step = rep['steps']['step_100mm']['controllers']
+    rows = [[f'`{k}`', fmt(step[k]['settling_time_s'], 4, 1e3),
+             fmt(lim['settling_time_multiple'][k])] for k in order]
+    add(_table(['controller', '2 % settling [ms]', 'x limit'], rows))
+    add('![physical limit](physical_limit.png)\n')
+
+    # 9
+    lin = rep['linear']
+    add('## 9. Linear analysis (paper requirement iv)\n')
+    pp = ', '.join(f'{re:.4g}{im:+.4g}j' for re, im in lin['plant_poles_rad_s'])
+    add(f'Plant poles (nominal, mid-stroke) [rad/s]: {pp}. The fuzzy controllers are '
+        'linearized at the origin by the slopes of their control surface (du/de, du/d(de)), '
+        'the pressure feedback through eq (2) (A (P1 - P2) = M x\'\' + b x\'), the 1 ms '
+        'zero-order hold as a Pade(1) half-period delay; loop broken at the valve input. '
+        'Small-signal only: a 0.1 m step drives the fuzzy surfaces far from the origin.\n')
+    rows = []
+    for key in order:
+        c = lin['controllers'][key]
+        slow = c['closed_loop_poles_rad_s'][0]
+        rows.append([f'`{key}`', fmt(c['du_de_v_per_m'], 4), fmt(c['du_dde_v_s_per_m'], 4),
+                     fmt(c['gain_margin_db']), fmt(c['phase_margin_deg']),
+                     fmt(c['gain_crossover_rad_s']), f'{slow[0]:.4g}{slow[1]:+.4g}j',
+                     'yes' if c['closed_loop_stable'] else 'NO',
+                     fmt(20 * math.log10(c['corners_min_gain_margin'])
+                          if 0 < to_float(c['corners_min_gain_margin']) < math.inf
+                          else c['corners_min_gain_margin']),
+                     fmt(c['corners_min_phase_margin_deg']), str(c['corners_unstable'])])
+    add(_table(['controller', 'du/de [V/m]', 'du/dde [V s/m]', 'GM [dB]', 'PM [deg]',
+                'w_gc [rad/s]', 'slowest CL pole', 'stable', 'corners min GM [dB]',
+                'corners min PM [deg]', 'corners unstable'], rows))
+    add('![bode](bode.png)\n\n![surface](surface.png)\n')
+
+    # notes
+    add('## Budget and wall time\n')
+    add(_table(['section', 'wall [s]'], [[k, f'{v2:.1f}'] for k, v2 in
+                                         rep['wall_time_s'].items()]))
+    add(f'Budgets: `{json.dumps(b)}`.\n')
+    add('Primary controllers (figures): ' + ', '.join(f'`{k}`' for k in primary) + '.\n')
+    return '\n'.join(md)

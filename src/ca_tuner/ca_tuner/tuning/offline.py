@@ -1,0 +1,408 @@
+"""Offline tuning (the core of ``tune_offline``): the controller gains against the plant core.
+
+The cultural algorithm (:class:`ca_tuner.optim.ca.CulturalAlgorithm`, ask/tell) proposes a
+population per generation; :func:`ca_tuner.scoring.cost.make_cost` scores it in one batched
+closed-loop run (population x plants). After every generation the solver's ``state_dict`` is
+written atomically to ``OUT/checkpoint.json`` (with the run's settings), so ``--resume``
+continues to exactly the result of an uninterrupted run. At the end it writes
+``controller.yaml`` (ROS parameters for the ``controller`` node, key ``/**`` so that it applies
+under any namespace), ``tuning.json`` and
+PNG plots (:mod:`ca_tuner.tuning.offline_plots`). The command line is
+:mod:`ca_tuner.cli.tune_offline`.
+
+Default bounds (:data:`DEFAULT_BOUNDS`) are set for our plant's scaling (controller README:
+``x1 = Kp e``, ``x2 = Kd de`` clipped to the universe [-1, 1], ``u = Ka z``):
+
+* ``Kp`` in [0.5, 50] 1/m, log: the universe edge ``e = 1/Kp`` from 2 m (never clipped over the
+  0.5 m stroke) down to 20 mm (a 0.1 m step deep in the clipped region, near bang-bang);
+* ``Kd`` in [1e-3, 2] s/m, log: the edge from 1000 m/s (derivative action practically off) to
+  0.5 m/s (below the axis' top speed of a few m/s, so the rate input saturates in a fast move);
+* ``Ka`` in [1, 100] V, log: the output scale from 1 V (a tenth of the valve range, sluggish) to
+  10x the +-10 V limit (the surface's outer part always saturates);
+* ``k_pf`` in [0, 0.1] V/N, linear (0 is the paper's controller): 0.1 V/N turns a chamber
+  pressure difference of 1 bar (106 N on the 10.6 cm^2 piston) into the full 10 V;
+* ``Ki`` in [0, 200] 1/(m s) (pid only), linear.
+
+The defaults ``kp = 5``, ``kd = 0.1``, ``ka = 12`` sit well inside, on a log scale. The gains
+trade off along a ridge (``Ka Kp`` sets the small-signal gain), which a log scale makes
+straight; a random scan of 2000 candidates on the nominal plant put every good candidate
+inside these boxes, away from the edges except ``Ka`` with pressure feedback.
+
+This module is about 400 lines: the run, its settings and outputs; the plots are in
+:mod:`ca_tuner.tuning.offline_plots` and the command line in :mod:`ca_tuner.cli.tune_offline`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ca_tuner.errors import TunerError
+from ca_tuner.jsonio import json_safe, write_text_atomic
+from ca_tuner.optim.baselines import de_search, random_search
+from ca_tuner.optim.ca import CulturalAlgorithm
+from ca_tuner.optim.space import SearchSpace, Variable
+from ca_tuner.records import TuneResult
+from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
+from ca_tuner.scoring.profile import Profile
+from ca_tuner.tuning.offline_plots import plot_run
+from it2flc_controller import PARAM_RANGES, ControllerConfig
+from it2flc_controller.errors import FuzzyError
+
+__all__ = ['CHECKPOINT_NAME', 'DEFAULT_BOUNDS', 'RUN_KEYS', 'OfflineSetup', 'load_params_yaml',
+           'offline_space', 'parse_bounds', 'run_offline', 'write_params_yaml']
+
+#: ``name: (lower, upper, log)`` default search bounds (module docstring); units of the
+#: ControllerConfig field.
+DEFAULT_BOUNDS: dict[str, tuple[float, float, bool]] = {
+    'kp': (0.5, 50.0, True),
+    'kd': (1.0e-3, 2.0, True),
+    'ka': (1.0, 100.0, True),
+    'k_pf': (0.0, 0.1, False),
+    'ki': (0.0, 200.0, False),
+}
+
+CHECKPOINT_NAME = 'checkpoint.json'
+_CHECKPOINT_VERSION = 1
+
+
+# ------------------------------------------------------------------------------- helpers
+def offline_space(names: Sequence[str],
+                  bounds: dict[str, tuple[float, float]] | None = None) -> SearchSpace:
+    """The search space of ``names`` with :data:`DEFAULT_BOUNDS` and overrides ``bounds``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Decision variables (ControllerConfig fields, case-insensitive, see
+        :func:`ca_tuner.scoring.cost.resolve_variable`), kept as spelled.
+    bounds : dict, optional
+        ``name: (lower, upper)`` overrides (keys as spelled in ``names``, case-insensitive).
+        A variable without a default needs one. Log scale is kept where the default has it
+        and the lower bound is positive.
+    """
+    overrides = {k.lower(): v for k, v in (bounds or {}).items()}
+    unknown = sorted(set(overrides) - {n.lower() for n in names})
+    if unknown:
+        msg = f'bounds given for {unknown!r}, which are not decision variables {list(names)!r}'
+        raise TunerError(msg)
+    out = []
+    for name in names:
+        field_name, _ = resolve_variable(name)
+        default = DEFAULT_BOUNDS.get(field_name)
+        if name.lower() in overrides:
+            lo, hi = overrides[name.lower()]
+            log = bool(default[2]) if default is not None else False
+            log = log and lo > 0.0
+        elif default is not None:
+            lo, hi, log = default
+        else:
+            msg = f'no default bounds for {name!r}: give them with --bounds {name}=LO:HI'
+            raise TunerError(msg)
+        rng = PARAM_RANGES[field_name]
+        if lo < rng.min or hi > rng.max:
+            msg = (f'bounds [{lo!r}, {hi!r}] of {name!r} leave the valid range '
+                   f'[{rng.min!r}, {rng.max!r}] {rng.unit}')
+            raise TunerError(msg)
+        out.append(Variable(name, float(lo), float(hi), rng.unit, log))
+    return SearchSpace(out)
+
+
+def load_params_yaml(path: str | Path) -> dict[str, Any]:
+    """The ``ros__parameters`` of a ROS 2 parameter file (the first node entry having them).
+
+    Accepts ``{node: {ros__parameters: {...}}}`` under any key (``/**``, ``controller``,
+    ``/ns/controller``) and a plain ``{name: value}`` mapping.
+    """
+    import yaml
+
+    try:
+        with open(path, encoding='utf-8') as f:
+            data = yaml.safe_load(f)
+    except (OSError, yaml.YAMLError) as err:
+        msg = f'cannot read parameter file {str(path)!r}: {err}'
+        raise TunerError(msg) from err
+    if not isinstance(data, dict):
+        msg = f'parameter file {str(path)!r} does not hold a mapping'
+        raise TunerError(msg)
+    for value in data.values():
+        if isinstance(value, dict) and isinstance(value.get('ros__parameters'), dict):
+            return dict(value['ros__parameters'])
+    if 'ros__parameters' in data and isinstance(data['ros__parameters'], dict):
+        return dict(data['ros__parameters'])
+    return dict(data)
+
+
+def write_params_yaml(path: Path, config: ControllerConfig, comment: str = '') -> None:
+    """Write ``config`` as a ROS 2 parameter file for the ``controller`` node (key ``/**``)."""
+    import yaml
+
+    body = yaml.safe_dump({'/**': {'ros__parameters': config.to_params()}},
+                           default_flow_style=None, sort_keys=False)
+    head = ''.join(f'# {line}\n' for line in comment.splitlines())
+    write_text_atomic(path, head + body)
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-safe copy: non-finite floats become None, numpy scalars and arrays plain."""
+    return json_safe(obj, keep_inf=False)
+
+
+def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """``['Kp=1:20', ...]`` (``--bounds``, stored so in the checkpoint) as ``{name: (lo, hi)}``."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in items:
+        try:
+            name, rng = item.split('=', 1)
+            lo_s, hi_s = rng.split(':', 1)
+            lo, hi = float(lo_s), float(hi_s)
+        except ValueError as err:
+            msg = f'--bounds item {item!r} is not NAME=LO:HI'
+            raise TunerError(msg) from err
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            msg = f'--bounds item {item!r} needs finite LO < HI'
+            raise TunerError(msg)
+        out[name.strip()] = (lo, hi)
+    return out
+
+
+#: The settings of a run (stored in the checkpoint, so ``--resume`` reuses them), named as the
+#: ``tune_offline`` options.
+RUN_KEYS = ('controller_type', 'mode', 'population', 'iterations', 'alpha', 'beta',
+            'acceptance', 'seed', 'step', 't_end', 'bounds', 'vars', 'base_params',
+            'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse')
+
+
+class OfflineSetup:
+    """Everything a run needs, derived from the settings."""
+
+    def __init__(self, s: dict[str, Any], base_params: dict[str, Any] | None) -> None:
+        for k, lo in (('population', 2), ('iterations', 1)):
+            if s[k] < lo:
+                msg = f'--{k} must be at least {lo}, got {s[k]!r}'
+                raise TunerError(msg)
+        if not (math.isfinite(s['step']) and s['step'] != 0.0 and abs(s['step']) <= 0.4):
+            msg = f'--step must be a nonzero size within +-0.4 m, got {s["step"]!r}'
+            raise TunerError(msg)
+        if not (math.isfinite(s['t_end']) and 0.01 <= s['t_end'] <= 60.0):
+            msg = f'--t-end must be within [0.01, 60] s, got {s["t_end"]!r}'
+            raise TunerError(msg)
+        names = [v.strip() for v in s['vars'].split(',') if v.strip()]
+        if not names:
+            msg = f'--vars {s["vars"]!r} names no variable'
+            raise TunerError(msg)
+        params = dict(base_params or {})
+        if s['controller_type'] is not None:
+            params['controller_type'] = s['controller_type']
+        try:
+            self.base = ControllerConfig.from_params(params)
+        except FuzzyError as err:
+            msg = f'bad base parameters: {err}'
+            raise TunerError(msg) from err
+        self.space = offline_space(names, parse_bounds(s['bounds']))
+        if s['ise_only']:
+            weights = CostWeights.ise_only()
+        else:
+            weights = CostWeights(overshoot=s['w_overshoot'],
+                                  overshoot_allow=s['overshoot_allow'],
+                                  saturation=s['w_saturation'], sse=s['w_sse'])
+        self.profile = Profile.step(s['step'])
+        self.cost: BatchCost = make_cost(self.space, self.base, profile=self.profile,
+                                         t_end_s=s['t_end'], mode=s['mode'], weights=weights)
+        self.nominal_cost: BatchCost | None = None
+        if s['mode'] != 'nominal':
+            self.nominal_cost = make_cost(self.space, self.base, profile=self.profile,
+                                          t_end_s=s['t_end'], mode='nominal', weights=weights)
+        # The CA starts from the base gains (first individual), clipped into the box.
+        x_base = [self._base_value(n) for n in self.space.names]
+        self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
+        self.ca_kw = dict(population=s['population'], iterations=s['iterations'],
+                          alpha=s['alpha'], beta=s['beta'], acceptance=s['acceptance'])
+
+    def _base_value(self, name: str) -> float:
+        field_name, idx = resolve_variable(name)
+        v = getattr(self.base, field_name)
+        return float(v[0] if idx is None and isinstance(v, tuple)
+                     else (v[idx] if idx is not None else v))
+
+
+def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = False,
+                base_params_file: str | None = None, baselines: bool = False,
+                plots: bool = True, progress: bool = True, stop_after: int | None = None) -> int:
+    """The ``tune_offline`` run: CA generations with a checkpoint each, then the outputs.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder (``checkpoint.json``, ``tuning.json``, ``controller.yaml``, PNG plots).
+    settings : dict or None
+        The run's settings (keys :data:`RUN_KEYS`, as the command line spells them); ignored
+        with ``resume``, which takes them from the checkpoint.
+    resume : bool
+        Continue from ``out/checkpoint.json``.
+    base_params_file : str, optional
+        Controller parameter file to start from (not with ``resume``).
+    baselines, plots, progress : bool
+        Also run random search and DE; write the PNG plots; show a progress bar on stderr.
+    stop_after : int, optional
+        Stop after this many generations of this call, keeping the checkpoint.
+
+    Returns
+    -------
+    int
+        The exit code (0). Bad settings or an unreadable checkpoint raise :class:`TunerError`.
+    """
+    t_start = time.perf_counter()
+    ckpt_path = out / CHECKPOINT_NAME
+    generations: list[dict[str, Any]] = []
+    wall_before = 0.0
+    if resume:
+        try:
+            ckpt = json.loads(ckpt_path.read_text(encoding='utf-8'))
+        except (OSError, ValueError) as err:
+            msg = f'--resume: cannot read checkpoint {str(ckpt_path)!r}: {err}'
+            raise TunerError(msg) from err
+        if ckpt.get('version') != _CHECKPOINT_VERSION or 'settings' not in ckpt:
+            msg = f'--resume: {str(ckpt_path)!r} is not a tune_offline checkpoint'
+            raise TunerError(msg)
+        settings = ckpt['settings']
+        base_params = ckpt.get('base_params')
+        generations = list(ckpt.get('generations', []))
+        wall_before = float(ckpt.get('ca_wall_s', 0.0))
+    else:
+        assert settings is not None, 'settings are needed unless resuming'
+        base_params = load_params_yaml(base_params_file) if base_params_file else None
+    setup = OfflineSetup(settings, base_params)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f'cannot create --out {str(out)!r}: {err}'
+        raise TunerError(msg) from err
+    if resume:
+        solver = CulturalAlgorithm.from_state(ckpt['ca'])
+        if solver.space != setup.space:
+            msg = '--resume: the checkpoint space does not match its settings'
+            raise TunerError(msg)
+    else:
+        solver = CulturalAlgorithm(setup.space, rng=settings['seed'], x0=setup.x_base[None, :],
+                                   **setup.ca_kw)
+
+    total = settings['iterations'] + 1
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, initial=len(generations), file=sys.stderr, unit='gen',
+                   desc=f'CA {settings["mode"]}', leave=False, mininterval=0.5)
+    t_ca = time.perf_counter()
+    done_here = 0
+    while not solver.done:
+        x = solver.ask()
+        solver.tell(x, setup.cost(x))
+        res = solver.result()
+        generations.append({'nit': res.nit, 'nfev': res.nfev, 'best_cost': res.fun,
+                            'wall_s': wall_before + time.perf_counter() - t_ca})
+        ckpt = {'version': _CHECKPOINT_VERSION, 'settings': settings,
+                'base_params': base_params, 'generations': generations,
+                'ca_wall_s': wall_before + time.perf_counter() - t_ca,
+                'ca': solver.state_dict()}
+        write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
+        done_here += 1
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(best=f'{res.fun:.4g}')
+        if stop_after is not None and done_here >= stop_after and not solver.done:
+            if bar is not None:
+                bar.close()
+            print(f'tune_offline: stopped after {done_here} generation(s); continue with '
+                  f'--resume --out {out}', file=sys.stderr)
+            return 0
+    if bar is not None:
+        bar.close()
+    ca_wall = wall_before + time.perf_counter() - t_ca
+    result = solver.result()
+    _finish(out, settings, setup, result, generations, ca_wall, t_start,
+            run_baselines=baselines, plots=plots)
+    return 0
+
+
+def _result_dict(res: TuneResult, wall_s: float) -> dict[str, Any]:
+    return {'x': res.x_dict, 'fun': res.fun, 'nfev': res.nfev, 'nit': res.nit,
+            'history': list(res.history), 'message': res.message, 'wall_s': wall_s}
+
+
+def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: TuneResult,
+            generations: list[dict[str, Any]], ca_wall: float, t_start: float, *,
+            run_baselines: bool, plots: bool) -> None:
+    cost = setup.cost
+    budget = int(result.nfev)
+    baselines: dict[str, Any] = {}
+    t_base = time.perf_counter()
+    if run_baselines:
+        seed = int(settings['seed'])
+        t0 = time.perf_counter()
+        rs = random_search(cost, setup.space, budget, rng=seed + 1,
+                           batch_size=settings['population'])
+        baselines['random'] = _result_dict(rs, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        de = de_search(cost, setup.space, budget, rng=seed + 2,
+                       population=settings['population'])
+        baselines['de'] = _result_dict(de, time.perf_counter() - t0)
+    baselines_wall = time.perf_counter() - t_base
+
+    # Final evaluation of the best and of the starting (base) gains.
+    ev = cost.evaluate(np.vstack([result.x, setup.x_base]), keep_result=True)
+    best_cfg = ev.configs[0]
+    assert best_cfg is not None  # the best has a finite cost, so a valid config
+    per_plant = {name: (m.to_dict() if m is not None else None)
+                 for name, m in zip(cost.plant_names, ev.metrics[0])}
+    if setup.nominal_cost is not None:
+        ev_nom = setup.nominal_cost.evaluate(np.vstack([result.x, setup.x_base]),
+                                             keep_result=True)
+    else:
+        ev_nom = ev
+    m_nom = ev_nom.metrics[0][0]
+    improvement = float(ev.cost[1] / ev.cost[0]) if ev.cost[0] > 0 else math.inf
+    summary = {
+        'settings': settings,
+        'space': setup.space.to_list(),
+        'weights': cost.weights.to_dict(),
+        'profile': setup.profile.to_dict(),
+        'plants': cost.plant_names,
+        'base_config': setup.base.to_params(),
+        'generations': generations,
+        'best': {'x': result.x_dict, 'cost': result.fun, 'nfev': result.nfev,
+                 'nit': result.nit, 'message': result.message,
+                 'config': best_cfg.to_params(),
+                 'metrics_nominal': None if m_nom is None else m_nom.to_dict(),
+                 'metrics_plants': per_plant if settings['mode'] != 'nominal' else None,
+                 'worst_plant': cost.plant_names[int(np.argmax(ev.member_cost[0]))],
+                 'failed_plants': int(ev.failed[0].sum())},
+        'start': {'x': setup.space.to_dict(setup.x_base), 'cost': float(ev.cost[1]),
+                  'metrics_nominal': (None if ev_nom.metrics[1][0] is None
+                                      else ev_nom.metrics[1][0].to_dict())},
+        'improvement_factor': improvement,
+        'baselines': baselines,
+        'wall_s': {'ca': ca_wall, 'baselines': baselines_wall,
+                   'total': time.perf_counter() - t_start,
+                   'closed_loop_sim': cost.sim_wall_s, 'metrics': cost.metrics_wall_s},
+    }
+    write_text_atomic(out / 'tuning.json', json.dumps(_clean(summary), indent=1))
+    gains = ', '.join(f'{k}={v:.6g}' for k, v in result.x_dict.items())
+    write_params_yaml(out / 'controller.yaml', best_cfg,
+                      comment=(f'tune_offline: {settings["mode"]} cost {result.fun:.6g} '
+                               f'({result.nfev} evaluations), {gains}\n'
+                               'usage: ros2 run it2flc_controller controller --ros-args '
+                               f'--params-file {out / "controller.yaml"}'))
+    if plots:
+        plot_run(out, generations, baselines, ev, ev_nom, setup)
+    print(f'tune_offline: {settings["mode"]} cost {result.fun:.6g} (start {ev.cost[1]:.6g}, '
+          f'x{improvement:.3g}) {gains}; wrote {out}', file=sys.stderr)
+
+

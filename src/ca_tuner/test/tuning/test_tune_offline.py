@@ -1,0 +1,136 @@
+"""Tests of the tune_offline command: outputs, resume, argument errors, improvement."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ca_tuner.errors import TunerError
+from ca_tuner.cli.tune_offline import main
+from ca_tuner.tuning.offline import DEFAULT_BOUNDS, load_params_yaml, offline_space
+from it2flc_controller import ControllerConfig
+
+TINY = ['--population', '6', '--iterations', '3', '--t-end', '0.4', '--no-progress']
+
+
+def _json(out: Path) -> dict:  # type: ignore[type-arg]
+    return json.loads((out / 'tuning.json').read_text())
+
+
+def test_tiny_run_writes_yaml_json_and_plots(tmp_path: Path) -> None:
+    """YAML loads to the controller's parameter names; JSON best is the min of the history."""
+    out = tmp_path / 'run'
+    assert main(['--out', str(out), *TINY, '--baselines']) == 0
+    doc = yaml.safe_load((out / 'controller.yaml').read_text())
+    params = doc['/**']['ros__parameters']
+    assert set(params) == {f.name for f in fields(ControllerConfig)}
+    cfg = ControllerConfig.from_params(params)
+    d = _json(out)
+    assert (cfg.kp, cfg.kd, cfg.ka) == (d['best']['x']['Kp'], d['best']['x']['Kd'],
+                                        d['best']['x']['Ka'])
+    best = [g['best_cost'] for g in d['generations']]
+    assert len(best) == 4 and d['best']['cost'] == min(best) == best[-1]
+    assert d['best']['nfev'] == 24 == d['generations'][-1]['nfev']
+    assert d['baselines']['random']['nfev'] == 24 and d['baselines']['de']['nfev'] <= 24
+    assert d['best']['metrics_nominal']['step_size_m'] == pytest.approx(0.1)
+    assert d['start']['x'] == {'Kp': 5.0, 'Kd': 0.1, 'Ka': 12.0}
+    for name in ('convergence.png', 'step_response.png'):
+        assert (out / name).read_bytes()[:4] == b'\x89PNG'
+
+
+def test_resume_equals_uninterrupted(tmp_path: Path) -> None:
+    """Stopping after 2 generations and resuming gives the uninterrupted result exactly."""
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    args = [*TINY, '--no-plots', '--seed', '7', '--vars', 'Kp,Ka']
+    assert main(['--out', str(a), *args]) == 0
+    assert main(['--out', str(b), *args, '--stop-after', '2']) == 0
+    assert not (b / 'tuning.json').exists() and (b / 'checkpoint.json').exists()
+    assert main(['--out', str(b), '--resume', '--no-plots', '--no-progress']) == 0
+    da, db = _json(a), _json(b)
+    assert da['best']['x'] == db['best']['x'] and da['best']['cost'] == db['best']['cost']
+    assert [g['best_cost'] for g in da['generations']] == \
+        [g['best_cost'] for g in db['generations']]
+    assert da['best']['nfev'] == db['best']['nfev']
+
+
+def test_robust_mode_reports_every_corner(tmp_path: Path) -> None:
+    """--mode worst scores over the 32 corners and reports the best's metrics on each."""
+    out = tmp_path / 'w'
+    assert main(['--out', str(out), '--mode', 'worst', '--population', '3', '--iterations',
+                 '1', '--t-end', '0.3', '--no-plots', '--no-progress']) == 0
+    d = _json(out)
+    assert len(d['best']['metrics_plants']) == 32 and len(d['plants']) == 32
+    assert d['best']['worst_plant'] in d['best']['metrics_plants']
+
+
+def test_base_params_yaml_is_the_start(tmp_path: Path) -> None:
+    """--base-params reads a ROS parameter file; its gains are the first individual."""
+    f = tmp_path / 'p.yaml'
+    f.write_text('controller:\n  ros__parameters:\n    kp: 3.0\n    ka: 9.0\n    tau_d: 0.004\n')
+    assert load_params_yaml(f) == {'kp': 3.0, 'ka': 9.0, 'tau_d': 0.004}
+    out = tmp_path / 'o'
+    assert main(['--out', str(out), *TINY, '--no-plots', '--base-params', str(f),
+                 '--controller-type', 't1']) == 0
+    d = _json(out)
+    assert d['start']['x'] == {'Kp': 3.0, 'Kd': 0.1, 'Ka': 9.0}
+    assert d['best']['config']['tau_d'] == 0.004 and d['best']['config']['controller_type'] == 't1'
+
+
+@pytest.mark.parametrize('argv, match', [
+    (['--population', '1'], '--population must be at least 2'),
+    (['--bounds', 'Kp=5:1'], 'finite LO < HI'),
+    (['--bounds', 'Kp5:1'], 'NAME=LO:HI'),
+    (['--bounds', 'Ki=0:1'], 'not decision variables'),
+    (['--vars', 'Kp,gain'], 'not a numeric ControllerConfig field'),
+    (['--vars', 'tau_d'], 'no default bounds'),
+    (['--bounds', 'Kp=0:1e6'], 'leave the valid range'),
+    (['--resume'], 'cannot read checkpoint'),
+    (['--step', '0'], '--step'),
+    (['--base-params', '/nonexistent/p.yaml'], 'cannot read parameter file'),
+])
+def test_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                              argv: list[str], match: str) -> None:
+    """Bad arguments: exit code 2 and a one-line message, no traceback."""
+    assert main(['--out', str(tmp_path / 'x'), '--no-progress', *argv]) == 2
+    err = capsys.readouterr().err
+    assert match in err and 'Traceback' not in err
+
+
+def test_argparse_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    """Unknown options and bad choices are argparse errors (exit 2)."""
+    assert main(['--mode', 'median']) == 2
+    assert main(['--frobnicate']) == 2
+    assert 'usage' in capsys.readouterr().err
+
+
+def test_offline_space_defaults() -> None:
+    """Default bounds contain the controller defaults; log scale where positive."""
+    space = offline_space(['Kp', 'Kd', 'Ka', 'k_pf'])
+    cfg = ControllerConfig()
+    assert space.contains([cfg.kp, cfg.kd, cfg.ka, cfg.k_pf])
+    assert [v.log for v in space.variables] == [True, True, True, False]
+    assert offline_space(['kp'], {'KP': (1.0, 2.0)}).bounds.tolist() == [[1.0, 2.0]]
+    assert set(DEFAULT_BOUNDS) >= {'kp', 'kd', 'ka', 'k_pf'}
+    with pytest.raises(TunerError, match='no default bounds'):
+        offline_space(['tau_w'])
+
+
+def test_tuning_from_default_gains_improves_cost(tmp_path: Path) -> None:
+    """From the default gains, tuning with pressure feedback cuts the cost by >= 1.4x.
+
+    Measured 1.55-1.56x for seeds 0-3 with this budget (20 x 26 evaluations, 1 s step); the
+    paper structure (k_pf = 0) gains only ~1.04x (penalized cost) or ~1.14x (plain ISE) over
+    the hand-set defaults, which are already near its optimum.
+    """
+    out = tmp_path / 'imp'
+    assert main(['--out', str(out), '--population', '20', '--iterations', '25', '--t-end',
+                 '1.0', '--vars', 'Kp,Kd,Ka,k_pf', '--seed', '1', '--no-plots',
+                 '--no-progress']) == 0
+    d = _json(out)
+    assert d['start']['x']['k_pf'] == 0.0
+    assert d['improvement_factor'] >= 1.4
+    assert d['best']['cost'] * d['improvement_factor'] == pytest.approx(d['start']['cost'])

@@ -1,0 +1,167 @@
+"""Tests of the node's policy without ROS: setpoint schedule, state checks, safe stops."""
+
+import math
+
+import pytest
+
+from it2flc_controller import Controller, ControllerConfig
+from it2flc_controller.control.controller import StepOutput
+from it2flc_controller.supervisor import NODE_PARAMS, LoopSupervisor, SafeReason
+
+P0 = 3.0e5
+MS = 1_000_000  # 1 ms [ns]
+T0 = 1_700_000_000 * 1_000_000_000  # an absolute stamp [ns]
+
+
+def state(sup, t_ns, y=0.0, now_ns=None, p1=P0, p2=P0, velocity=0.0, reset=False):
+    """One state stamped ``t_ns``, received at ``now_ns`` (default: at once)."""
+    return sup.on_state(t_ns, t_ns if now_ns is None else now_ns, y, velocity, p1, p2, reset)
+
+
+def test_supervisor_safe_reasons_are_the_message_constants():
+    """SafeReason values equal pneu_msgs/ControllerState.SAFE_*."""
+    msg = pytest.importorskip('pneu_msgs.msg')
+    for reason in SafeReason:
+        assert getattr(msg.ControllerState, f'SAFE_{reason.name}') == reason.value
+
+
+def test_supervisor_no_setpoint_stops_and_counts():
+    """Without a setpoint every state is a NO_SETPOINT stop, counted."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    res = state(sup, T0)
+    assert (res.reason, res.note, res.output) == (SafeReason.NO_SETPOINT, SafeReason.NONE, None)
+    assert sup.fault_count == 1
+
+
+def test_supervisor_refused_setpoints_keep_the_last_valid():
+    """NaN or absurd setpoints are refused and counted; the last valid one stays."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    assert not sup.on_setpoint(math.nan, 0)
+    assert not sup.on_setpoint(5.0, 0)  # beyond max_abs_position_m = 1 m
+    assert sup.refused_setpoints == 2 and sup.setpoint is None
+    assert state(sup, T0).reason == SafeReason.NONFINITE_SETPOINT
+    assert sup.on_setpoint(0.1, 0)
+    assert not sup.on_setpoint(math.inf, 0)
+    assert sup.setpoint == 0.1
+    assert state(sup, T0 + MS).reason == SafeReason.NONE
+
+
+@pytest.mark.parametrize('changes', [
+    {'y': math.nan}, {'y': 2.0}, {'p1': -1.0}, {'p2': 3.0e6}, {'velocity': math.inf}])
+def test_supervisor_absurd_state_stops(changes):
+    """NaN/inf, a position beyond the limit or a pressure outside [0, max] give 0 V."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    assert state(sup, T0, **changes).reason == SafeReason.NONFINITE_STATE
+
+
+@pytest.mark.parametrize('offset_ns', [-51 * MS, 51 * MS])
+def test_supervisor_stale_or_future_state_stops(offset_ns):
+    """A state stamped more than stale_timeout_s from now, past or future, is stale."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    assert state(sup, T0, now_ns=T0 - offset_ns).reason == SafeReason.STALE_STATE
+    assert state(sup, T0 + MS, now_ns=T0 + MS + 49 * MS).reason == SafeReason.NONE
+
+
+def test_supervisor_steps_on_time_since_reset():
+    """The core gets the time since its last reset: the same stamps give the same commands
+    at any absolute time, equal to a Controller stepped from t = 0."""
+    ref = Controller(ControllerConfig())
+    expected = [ref.step(k * MS * 1e-9, 0.1, 0.001 * k, P0, P0) for k in range(20)]
+    for t0 in (0, T0):
+        sup = LoopSupervisor(ControllerConfig(), now_ns=t0)
+        sup.on_setpoint(0.1, 0)
+        got = [state(sup, t0 + k * MS, 0.001 * k).output for k in range(20)]
+        assert got == expected
+
+
+def test_supervisor_scheduled_setpoint_applies_at_its_stamp():
+    """A setpoint stamped ahead applies from the first state at or after its stamp; one
+    stamped beyond max_setpoint_lead_s, or with stamp 0, applies at once."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.0, 0)
+    state(sup, T0)
+    sup.on_setpoint(0.1, T0 + 3 * MS)
+    sup.on_setpoint(0.05, T0 + 2 * MS)
+    state(sup, T0 + MS)
+    assert sup.setpoint == 0.0
+    state(sup, T0 + 2 * MS)
+    assert sup.setpoint == 0.05
+    state(sup, T0 + 3 * MS)
+    assert sup.setpoint == 0.1
+    sup.on_setpoint(0.2, T0 + 3 * MS + 11 * 10**9)  # beyond the 10 s lead
+    assert sup.setpoint == 0.2
+    sup.on_setpoint(0.3, 0)
+    assert sup.setpoint == 0.3
+
+
+def test_supervisor_clock_jump_and_plant_reset_reset_the_filters():
+    """A stamp going backwards or a plant reset resets the filters and is noted."""
+    fresh = Controller(ControllerConfig()).step(0.0, 0.1, 0.02, P0, P0)
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    for k in range(5):
+        state(sup, T0 + k * MS, 0.01 * k)
+    res = state(sup, T0 + MS, 0.02)
+    assert res.note == SafeReason.CLOCK_JUMP and res.reason == SafeReason.NONE
+    assert res.previous_stamp_ns == T0 + 4 * MS
+    assert res.output == fresh
+    state(sup, T0 + 2 * MS, 0.03)
+    res = state(sup, T0 + 3 * MS, 0.02, reset=True)
+    assert res.note == SafeReason.PLANT_RESET and res.output == fresh
+    assert sup.fault_count == 0
+
+
+def test_supervisor_nonfinite_output_stops_and_resets(monkeypatch):
+    """A non-finite computed command gives NONFINITE_OUTPUT and resets the filters."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    state(sup, T0)
+    bad = StepOutput(math.nan, math.nan, False, 0.1, 0.0, 0.0, 0.0, 0.0)
+    monkeypatch.setattr(sup._core, 'step', lambda *args: bad)
+    res = state(sup, T0 + MS)
+    assert res.reason == SafeReason.NONFINITE_OUTPUT and res.output is None
+    assert sup.fault_count == 1
+    assert sup._core.last_output is None  # reset
+
+
+def test_supervisor_watchdog_stops_after_the_timeout():
+    """No state for stale_timeout_s: a counted stop every tick, the filters reset once."""
+    sup = LoopSupervisor(ControllerConfig(), {'stale_timeout_s': 0.01}, now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    state(sup, T0)
+    assert not sup.on_watchdog(T0 + 10 * MS)
+    assert sup.on_watchdog(T0 + 11 * MS) and sup.on_watchdog(T0 + 21 * MS)
+    assert sup.fault_count == 2 and sup._core.last_output is None
+    assert state(sup, T0 + 22 * MS).reason == SafeReason.NONE
+    assert not sup.on_watchdog(T0 + 23 * MS)
+
+
+def test_supervisor_set_parameters_validates_as_a_whole():
+    """A change is validated as a whole: any invalid part is refused with its reason and
+    nothing changes; a valid one applies, keeping the filter states."""
+    sup = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    state(sup, T0, 0.0)
+    config, limits = sup.config, sup.limits
+    assert sup.set_parameters({'controller_type': 'fuzzy'}) == (
+        "controller_type = 'fuzzy' must be one of ('it2', 't1', 'pid')")
+    assert 'kp=-1.0 is outside' in sup.set_parameters({'kp': -1.0})
+    assert sup.set_parameters({'kp': 7.0, 'stale_timeout_s': 99.0}) == (
+        'stale_timeout_s = 99.0 is outside [0.0001, 10.0]')
+    assert sup.config is config and sup.limits == limits
+    assert sup.set_parameters({'kp': 7.0, 'stale_timeout_s': 0.1, 'use_sim_time': True}) is None
+    assert sup.config.kp == 7.0 and sup.limits['stale_timeout_s'] == 0.1
+    ref = Controller(ControllerConfig())
+    ref.step(0.0, 0.1, 0.0, P0, P0)
+    ref.set_config(ControllerConfig(kp=7.0))
+    assert state(sup, T0 + MS, 0.001).output == ref.step(MS * 1e-9, 0.1, 0.001, P0, P0)
+
+
+def test_supervisor_node_params_defaults():
+    """The node parameters' defaults lie in their ranges and are the limits at start."""
+    sup = LoopSupervisor(ControllerConfig())
+    for name, p in NODE_PARAMS.items():
+        assert p.min <= p.default <= p.max
+        assert sup.limits[name] == p.default

@@ -1,0 +1,30 @@
+"""What the ``plant_sim`` node decides, free of ROS (no ``rclpy`` import): its parameters
+(:mod:`.config`), the simulated axis with its command watchdog (:mod:`.axis`,
+:mod:`.watchdog`), the lockstep clock (:mod:`.lockstep`) and the latency statistics
+(:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only translates messages, parameters
+and timers into calls of these classes; the rules are those of the driver contract in the
+package README.
+"""
+
+from .axis import Sample, SimAxis
+from .config import CLOCK_MODES, NODE_PARAMS, SENSOR_FIELDS, SimConfig, parameter_table
+from .latency import LatencyReport, LatencyStats
+from .lockstep import FREE_RUN_BURST, LOCKSTEP_TICK_S, Lockstep, Tick
+from .watchdog import CommandWatchdog
+
+__all__ = [
+    'CLOCK_MODES',
+    'FREE_RUN_BURST',
+    'LOCKSTEP_TICK_S',
+    'NODE_PARAMS',
+    'SENSOR_FIELDS',
+    'CommandWatchdog',
+    'LatencyReport',
+    'LatencyStats',
+    'Lockstep',
+    'Sample',
+    'SimAxis',
+    'SimConfig',
+    'Tick',
+    'parameter_table',
+]

@@ -1,0 +1,111 @@
+"""The simulated axis behind the ``plant_sim`` node (ROS-free).
+
+A :class:`~pneu_plant_sim.integrate.PlantStepper` with the driver contract around it: the
+command watchdog (:class:`~.watchdog.CommandWatchdog`), the disturbance step, the sensor model,
+the reset and the status of each published state (:class:`Sample`). Sim time ``t_ns`` [ns]
+counts the periods since the start (it keeps running forward over a reset).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..integrate import PlantStepper
+from ..model import X, initial_state
+from .config import SimConfig
+from .watchdog import CommandWatchdog
+
+__all__ = ['Sample', 'SimAxis']
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One state to publish: the measured state and its status flags."""
+
+    #: measured state ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``
+    state: np.ndarray
+    #: disturbance force in force [N]
+    disturbance_force: float
+    #: sequence number (1 for the first state)
+    sequence: int
+    watchdog: bool
+    refused: bool
+    end_stop: bool
+    reset: bool
+    uncommanded: bool
+
+
+class SimAxis:
+    """The plant, its command rule and its bookkeeping, one control period per :meth:`step`.
+
+    Parameters
+    ----------
+    config : SimConfig
+        A validated configuration; the plant starts at ``initial_position`` at rest.
+    """
+
+    def __init__(self, config: SimConfig) -> None:
+        self.config = config
+        self.stepper = PlantStepper(config.params, dt=config.dt_s)
+        self.stepper.reset(initial_state(config.params, float(config.initial_position)))
+        self.t_ns = 0
+        self.watchdog = CommandWatchdog(round(config.watchdog_s * 1e9), config.params.u_max)
+        self._rng = np.random.default_rng(int(config.noise_seed))
+        self._sequence = 0
+        self._reset_pending = False
+        self.uncommanded = False
+
+    def reconfigure(self, config: SimConfig) -> None:
+        """Apply a new configuration from the next step, keeping the state and the time."""
+        state = self.stepper.state
+        self.config = config
+        self.stepper = PlantStepper(config.params, dt=config.dt_s)
+        self.stepper.reset(state)
+        self.watchdog.configure(round(config.watchdog_s * 1e9), config.params.u_max)
+
+    def step(self, now_ns: int) -> None:
+        """Advance one period with the command in force at ``now_ns`` (the driver's clock)."""
+        u = self.watchdog.command(now_ns)
+        fd = float(self.config.disturbance.force_at(self.t_ns * 1e-9))
+        self.stepper.step(u, fd)
+        self.t_ns += self.config.dt_ns
+
+    def sample(self) -> Sample:
+        """The state to publish now; the one-shot reset and uncommanded flags are consumed."""
+        s = self.stepper.state
+        if self.config.sensor.noisy:
+            s = self.config.sensor.apply(s, self._rng)
+        self._sequence += 1
+        out = Sample(
+            state=s,
+            disturbance_force=float(self.config.disturbance.force_at(self.t_ns * 1e-9)),
+            sequence=self._sequence, watchdog=self.watchdog.tripped,
+            refused=self.watchdog.refused,
+            end_stop=bool(abs(s[X]) >= self.config.params.x_stop - 1e-12),
+            reset=self._reset_pending, uncommanded=self.uncommanded)
+        self._reset_pending = False
+        self.uncommanded = False
+        return out
+
+    def reset(self, now_ns: int) -> int:
+        """Back to ``initial_position`` at rest, chambers at P0, valve closed.
+
+        In lockstep the reset state is the state of the next period (``t_ns`` advances one
+        period), so that a command still in flight for the old state carries an old stamp.
+
+        Returns
+        -------
+        int
+            Stamp [ns] of the first state after the reset (it carries the reset flag).
+        """
+        cfg = self.config
+        self.stepper.reset(initial_state(cfg.params, float(cfg.initial_position)))
+        self._reset_pending = True
+        if cfg.lockstep:
+            self.t_ns += cfg.dt_ns
+            self.watchdog.reset(self.t_ns)
+            return self.t_ns
+        self.watchdog.reset(now_ns)
+        return now_ns + cfg.dt_ns

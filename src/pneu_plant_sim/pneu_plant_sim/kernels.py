@@ -1,0 +1,248 @@
+"""Compiled (numba) kernels of the plant: one right-hand side, RK4 periods, batch loops.
+
+:func:`_rhs` is the only compiled copy of the corrected eqs (1)-(6); it mirrors the reference
+:func:`pneu_plant_sim.model.rhs` expression for expression (same end-stop, relief and
+saturation rules), written with ``min``/``max`` and selects only, so that the loop over a batch
+vectorizes (SIMD). :func:`rhs_compiled` evaluates it on arrays, and the unit tests compare it
+with the reference on random states, inputs and parameter sets (including the 32 Table 1
+corners) to 1e-12 relative.
+
+Every path advances a state by ``n`` classic RK4 substeps of ``h`` with the voltage ``u`` [V]
+and the disturbance ``fd`` [N] held (zero-order hold), each substep followed by the projection
+of :func:`pneu_plant_sim.model.project` (end stops, pressure bounds, spool stroke):
+
+* :func:`advance_one`: one trajectory, one period (:class:`~pneu_plant_sim.integrate.
+  PlantStepper`, the sim node's path);
+* :func:`step_batch_kernel`: B trajectories, one period (the tuner's closed loop);
+* :func:`simulate_kernel`: B whole open-loop runs.
+
+The kernels read the per-set constants from a table of shape (N_CONSTANTS, B)
+(:mod:`pneu_plant_sim.kernel_constants`, ``ParamArrays.derived_t``). Inputs are saturated to
+``+-u_max`` and ``+-FD_MAX``; a NaN input counts as 0 (the wrappers refuse NaN before).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .kernel_constants import (
+    K_ALPHA_GAMMA, K_AREA, K_DAMPING, K_FLOW_COEFF, K_GAMMA_R_T, K_INV_MASS, K_INV_SUBSONIC_SPAN,
+    K_INV_TAU_V, K_P_ATM, K_P_CRIT, K_P_SUPPLY, K_R_LIN, K_REG_CURVATURE, K_REG_SLOPE,
+    K_SPOOL_GAIN, K_U_MAX, K_V10, K_V20, K_V_DEAD, K_X_LEAK, K_X_STOP, K_XV_MAX)
+from .model import FD_MAX, N_STATE
+
+__all__ = ['advance_one', 'rhs_compiled', 'simulate_kernel', 'step_batch_kernel']
+
+_JIT = dict(cache=True, error_model='numpy')
+_INLINE = dict(cache=True, inline='always', error_model='numpy')
+
+
+@numba.njit(**_INLINE)
+def _orifice_flow(p_up: float, p_down: float, opening: float, p_crit: float,
+                  inv_subsonic_span: float, r_lin: float, reg_slope: float,
+                  reg_curvature: float, flow_coeff: float) -> float:  # pragma: no cover
+    """Signed Sanville flow [kg/s] from ``p_up`` to ``p_down`` [Pa abs] through ``opening``
+    [m] (eq 6, regularized; :func:`pneu_plant_sim.model.mass_flow`)."""
+    if opening <= 0.0:
+        return 0.0  # a closed edge (skipped on the scalar path; a select in the batch loop)
+    hi = max(max(p_up, p_down), 1.0)
+    lo = max(min(p_up, p_down), 0.0)
+    r = lo / hi
+    if r <= p_crit:  # choked
+        phi = 1.0
+    elif r < r_lin:  # subsonic (Sanville)
+        s = min(max((r - p_crit) * inv_subsonic_span, 0.0), 1.0)
+        phi = math.sqrt(max(1.0 - s * s, 0.0))
+    else:  # regularized, C1 joint at r_lin, zero flow at r = 1
+        z = max(1.0 - r, 0.0)
+        phi = z * (reg_slope + reg_curvature * z)
+    q = flow_coeff * opening * hi * phi
+    return q if p_up >= p_down else -q
+
+
+@numba.njit(**_INLINE)
+def _constants(table: np.ndarray, b: int) -> tuple:  # pragma: no cover
+    """The constants of parameter set ``b`` (column of ``table``), in the order _rhs unpacks."""
+    return (table[K_X_STOP, b], table[K_AREA, b], table[K_DAMPING, b], table[K_INV_MASS, b],
+            table[K_V_DEAD, b], table[K_V10, b], table[K_V20, b], table[K_XV_MAX, b],
+            table[K_X_LEAK, b], table[K_P_SUPPLY, b], table[K_P_ATM, b], table[K_P_CRIT, b],
+            table[K_INV_SUBSONIC_SPAN, b], table[K_R_LIN, b], table[K_REG_SLOPE, b],
+            table[K_REG_CURVATURE, b], table[K_FLOW_COEFF, b], table[K_GAMMA_R_T, b],
+            table[K_ALPHA_GAMMA, b], table[K_SPOOL_GAIN, b], table[K_INV_TAU_V, b],
+            table[K_U_MAX, b])
+
+
+@numba.njit(**_INLINE)
+def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: float,
+         k: tuple) -> tuple[float, float, float, float, float]:  # pragma: no cover
+    """Corrected eqs (1)-(6) for one state; ``u``, ``fd`` already saturated, ``k`` from
+    :func:`_constants`. Returns ``(x', v', P1', P2', xv')``."""
+    (x_stop, area, damping, inv_mass, v_dead, v10, v20, xv_max, x_leak, p_supply, p_atm,
+     p_crit, inv_span, r_lin, reg_slope, reg_curv, flow_coeff, gamma_r_t, alpha_gamma,
+     spool_gain, inv_tau_v, _) = k
+    # end stops: no velocity and no acceleration into a stop (eqs 1-2)
+    at_hi = pos >= x_stop
+    at_lo = pos <= -x_stop
+    v_eff = min(vel, 0.0) if at_hi else (max(vel, 0.0) if at_lo else vel)
+    acc = (area * (p1 - p2) - damping * v_eff - fd) * inv_mass
+    blocked = (v_eff == 0.0) & ((at_hi & (acc > 0.0)) | (at_lo & (acc < 0.0)))
+    acc = 0.0 if blocked else acc
+    # chamber volumes with the dead-volume floor
+    x_c = min(max(pos, -x_stop), x_stop)
+    raw1 = v10 + area * x_c
+    raw2 = v20 - area * x_c
+    v1 = max(raw1, v_dead)
+    v2 = max(raw2, v_dead)
+    dv1 = area * v_eff if raw1 > v_dead else 0.0
+    dv2 = -area * v_eff if raw2 > v_dead else 0.0
+    # valve: four metering edges (eq 6)
+    xv_c = min(max(xv, -xv_max), xv_max)
+    open_pos = max(xv_c, 0.0) + x_leak
+    open_neg = max(-xv_c, 0.0) + x_leak
+    m1 = (_orifice_flow(p_supply, p1, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                        flow_coeff)
+          - _orifice_flow(p1, p_atm, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                          flow_coeff))
+    m2 = (_orifice_flow(p_supply, p2, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                        flow_coeff)
+          - _orifice_flow(p2, p_atm, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                          flow_coeff))
+    # chambers (eqs 3-4, corrected work term), ideal relief at Ps and Patm
+    dp1 = (gamma_r_t * m1 - alpha_gamma * p1 * dv1) / v1
+    dp2 = (gamma_r_t * m2 - alpha_gamma * p2 * dv2) / v2
+    dp1 = 0.0 if ((p1 >= p_supply) & (dp1 > 0.0)) | ((p1 <= p_atm) & (dp1 < 0.0)) else dp1
+    dp2 = 0.0 if ((p2 >= p_supply) & (dp2 > 0.0)) | ((p2 <= p_atm) & (dp2 < 0.0)) else dp2
+    # spool (eq 5)
+    return v_eff, acc, dp1, dp2, (spool_gain * u - xv) * inv_tau_v
+
+
+@numba.njit(**_INLINE)
+def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float, fd: float,
+                 k: tuple, h: float) -> tuple[float, float, float, float, float
+                                              ]:  # pragma: no cover
+    """One RK4 substep of ``h`` [s] from the state ``(x0..x4)``, then the projection of
+    :func:`pneu_plant_sim.model.project`."""
+    hh = 0.5 * h
+    h6 = h / 6.0
+    a0, a1, a2, a3, a4 = _rhs(x0, x1, x2, x3, x4, u, fd, k)
+    b0, b1, b2, b3, b4 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
+                              x4 + hh * a4, u, fd, k)
+    c0, c1, c2, c3, c4 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
+                              x4 + hh * b4, u, fd, k)
+    e0, e1, e2, e3, e4 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+                              x4 + h * c4, u, fd, k)
+    x0 += h6 * (a0 + 2.0 * (b0 + c0) + e0)
+    x1 += h6 * (a1 + 2.0 * (b1 + c1) + e1)
+    x2 += h6 * (a2 + 2.0 * (b2 + c2) + e2)
+    x3 += h6 * (a3 + 2.0 * (b3 + c3) + e3)
+    x4 += h6 * (a4 + 2.0 * (b4 + c4) + e4)
+    x_stop, xv_max, p_supply, p_atm = k[0], k[7], k[9], k[10]
+    x1 = min(x1, 0.0) if x0 >= x_stop else (max(x1, 0.0) if x0 <= -x_stop else x1)
+    return (min(max(x0, -x_stop), x_stop), x1, min(max(x2, p_atm), p_supply),
+            min(max(x3, p_atm), p_supply), min(max(x4, -xv_max), xv_max))
+
+
+@numba.njit(**_INLINE)
+def _saturated(u: float, fd: float, u_max: float) -> tuple[float, float]:  # pragma: no cover
+    """Inputs saturated to ``+-u_max`` [V] and ``+-FD_MAX`` [N]; NaN counts as 0."""
+    u = 0.0 if not (u == u) else u
+    fd = 0.0 if not (fd == fd) else fd
+    return min(max(u, -u_max), u_max), min(max(fd, -FD_MAX), FD_MAX)
+
+
+@numba.njit(**_JIT)
+def advance_one(state: np.ndarray, u: float, fd: float, table: np.ndarray, h: float,
+                n: int) -> None:  # pragma: no cover
+    """Advance one state (5,) in place by ``n`` RK4 substeps of ``h`` [s], ``u`` [V] and
+    ``fd`` [N] held; ``table`` (N_CONSTANTS, 1)."""
+    k = _constants(table, 0)
+    u, fd = _saturated(u, fd, k[21])
+    x0, x1, x2, x3, x4 = state[0], state[1], state[2], state[3], state[4]
+    for _ in range(n):
+        x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h)
+    state[0], state[1], state[2], state[3], state[4] = x0, x1, x2, x3, x4
+
+
+@numba.njit(**_JIT)
+def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
+                   h: float, n: int) -> None:  # pragma: no cover
+    """Advance ``states`` (5, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD)."""
+    n_sets = states.shape[1]
+    u_sat = np.empty(n_sets)
+    fd_sat = np.empty(n_sets)
+    for b in range(n_sets):
+        u_sat[b], fd_sat[b] = _saturated(u[b], fd[b], table[K_U_MAX, b])
+    for _ in range(n):
+        for b in range(n_sets):
+            states[0, b], states[1, b], states[2, b], states[3, b], states[4, b] = _rk4_substep(
+                states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
+                u_sat[b], fd_sat[b], _constants(table, b), h)
+
+
+@numba.njit(**_JIT)
+def step_batch_kernel(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
+                      h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
+    """One control period for B trajectories: ``x`` (B, 5), ``u`` and ``fd`` (B,), ``table``
+    (N_CONSTANTS, B); writes ``out`` (B, 5) (may be ``x``)."""
+    n_sets = x.shape[0]
+    states = np.empty((N_STATE, n_sets))
+    for b in range(n_sets):
+        for i in range(N_STATE):
+            states[i, b] = x[b, i]
+    _advance_batch(states, u, fd, table, h, n)
+    for b in range(n_sets):
+        for i in range(N_STATE):
+            out[b, i] = states[i, b]
+
+
+@numba.njit(**_JIT)
+def simulate_kernel(x0: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
+                    h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
+    """Whole open-loop runs: ``x0`` (B, 5), ``u`` and ``fd`` (N, B) per period, ``table``
+    (N_CONSTANTS, B); writes the states at the period boundaries to ``out`` (B, N + 1, 5)."""
+    n_sets = x0.shape[0]
+    n_periods = u.shape[0]
+    states = np.empty((N_STATE, n_sets))
+    for b in range(n_sets):
+        for i in range(N_STATE):
+            states[i, b] = x0[b, i]
+            out[b, 0, i] = states[i, b]
+    for t in range(n_periods):
+        _advance_batch(states, u[t], fd[t], table, h, n)
+        for b in range(n_sets):
+            for i in range(N_STATE):
+                out[b, t + 1, i] = states[i, b]
+
+
+@numba.njit(**_JIT)
+def _rhs_rows(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
+              out: np.ndarray) -> None:  # pragma: no cover
+    """:func:`_rhs` of each row of ``x`` (B, 5) with its set's constants; into ``out``."""
+    for b in range(x.shape[0]):
+        k = _constants(table, b)
+        ub, fb = _saturated(u[b], fd[b], k[21])
+        out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4] = _rhs(
+            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], ub, fb, k)
+
+
+def rhs_compiled(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray
+                 ) -> np.ndarray:
+    """The compiled right-hand side on B states: ``[x', v', P1', P2', xv']``, shape (B, 5).
+
+    Parameters
+    ----------
+    x : ndarray (B, 5)
+        States ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``.
+    u, fd : ndarray (B,)
+        Valve voltages [V] and disturbance forces [N] (saturated here, as in every period).
+    table : ndarray (N_CONSTANTS, B)
+        ``ParamArrays.derived_t`` of the B parameter sets.
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    out = np.empty_like(x)
+    _rhs_rows(x, np.ascontiguousarray(u, dtype=np.float64),
+              np.ascontiguousarray(fd, dtype=np.float64), table, out)
+    return out
