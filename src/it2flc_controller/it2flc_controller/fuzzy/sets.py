@@ -68,6 +68,19 @@ def _out(arr: np.ndarray) -> float | np.ndarray:
     return float(arr) if arr.ndim == 0 else arr
 
 
+def _check_positive(name: str, value: float) -> None:
+    if not float(value) > 0.0:
+        msg = f'{name}={value!r} must be > 0'
+        raise FuzzyError(msg)
+
+
+def _check_ordered(lo_name: str, lo: float, hi_name: str, hi: float) -> None:
+    if float(lo) > float(hi):
+        msg = (f'{lo_name}={lo!r} above {hi_name}={hi!r}: '
+               'the lower MF would lie above the upper MF')
+        raise FuzzyError(msg)
+
+
 def _gauss(x: np.ndarray, mean: float, sigma: float) -> np.ndarray:
     d = (x - mean) / sigma
     return np.exp(-0.5 * d * d)
@@ -105,13 +118,8 @@ class GaussianUncertainStd:
         m = _check_finite('mean', self.mean)
         sl = _check_finite('sigma_lower', self.sigma_lower)
         su = _check_finite('sigma_upper', self.sigma_upper)
-        if sl <= 0.0:
-            msg = f'sigma_lower={self.sigma_lower!r} must be > 0'
-            raise FuzzyError(msg)
-        if sl > su:
-            msg = (f'sigma_lower={self.sigma_lower!r} above sigma_upper={self.sigma_upper!r}: '
-                   'the lower MF would lie above the upper MF')
-            raise FuzzyError(msg)
+        _check_positive('sigma_lower', self.sigma_lower)
+        _check_ordered('sigma_lower', self.sigma_lower, 'sigma_upper', self.sigma_upper)
         object.__setattr__(self, 'mean', m)
         object.__setattr__(self, 'sigma_lower', sl)
         object.__setattr__(self, 'sigma_upper', su)
@@ -151,13 +159,8 @@ class GaussianUncertainMean:
         m1 = _check_finite('mean_lower', self.mean_lower)
         m2 = _check_finite('mean_upper', self.mean_upper)
         s = _check_finite('sigma', self.sigma)
-        if s <= 0.0:
-            msg = f'sigma={self.sigma!r} must be > 0'
-            raise FuzzyError(msg)
-        if m1 > m2:
-            msg = (f'mean_lower={self.mean_lower!r} above mean_upper={self.mean_upper!r}: '
-                   'the lower MF would lie above the upper MF')
-            raise FuzzyError(msg)
+        _check_positive('sigma', self.sigma)
+        _check_ordered('mean_lower', self.mean_lower, 'mean_upper', self.mean_upper)
         object.__setattr__(self, 'mean_lower', m1)
         object.__setattr__(self, 'mean_upper', m2)
         object.__setattr__(self, 'sigma', s)
