@@ -299,11 +299,14 @@ def test_replay_bag_setpoints_values_order_timing(tmp_path: Path, spawn: Any, pr
     proc = spawn.start('ca_tuner', 'replay_bag', [str(bag), '--rate', '2.0'], label='replay')
     log = _finish(probe, spawn, proc, 'replay')
     probe.wait_until(lambda: len(inbox) >= len(SETPOINTS), 2.0, 'all setpoints')
-    arrivals = np.array([t for t, _ in inbox.items])
     assert [m.position for _, m in inbox.items] == [p for _, p in SETPOINTS]
     expected = np.diff([ns for ns, _ in SETPOINTS]) * 1e-9 / 2.0
-    assert np.allclose(np.diff(arrivals), expected, atol=TOL_S), (np.diff(arrivals), expected)
+    # the gaps of the publish stamps (the node restamps each message as it publishes it): the
+    # schedule the replay keeps, without the delivery delay into this test process, which a
+    # loaded machine stretched to 0.1 s (two messages then arrived 0.2 ms apart)
     stamps = [stamp_ns(m.header) for _, m in inbox.items]
+    gaps = np.diff(stamps) * 1e-9
+    assert np.allclose(gaps, expected, atol=TOL_S), (gaps, expected)
     assert all(wall_before <= s <= time.time_ns() for s in stamps)  # node's clock, not 0 s
     assert stamps == sorted(stamps)
     assert 'published 4 message(s) (setpoint 4)' in log, log
