@@ -88,5 +88,9 @@ colcon --log-base "$ROOT/log" build --base-paths src --build-base "$ROOT/build" 
   --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
   > "$ROOT/log/colcon-build.txt" 2>&1 || { tail -40 "$ROOT/log/colcon-build.txt" >&2;
     die "colcon build failed; the full log is $ROOT/log/colcon-build.txt"; }
+# numba caches its kernels next to the built sources; compile them now, not in the first tick
+# of the first plant_sim (scripts/warm_numba.py says why)
+( set +eu; source "$ROOT/scripts/env.sh" >/dev/null 2>&1; exec python "$ROOT/scripts/warm_numba.py" ) \
+  || die "compiling the numba kernels failed (python scripts/warm_numba.py after sourcing scripts/env.sh shows why)"
 echo "$src_hash" > "$bstamp"
 log "workspace built: source scripts/env.sh to use it"

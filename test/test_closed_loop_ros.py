@@ -19,10 +19,10 @@ from it2flc_controller import ControllerConfig
 from pneu_plant_sim.params import PlantParams
 from ros_harness import lockstep_step_episode
 
-#: a hold of 0.3 s of sim time before the step: the step setpoint, sent when the reset is
-#: answered, must reach the controller before then (0.2 s of wall time at the 1.5x pace); 0.1 s
-#: was seen too short with six busy loops on 2 cores
-HOLD_S, STEP_M, RUN_S = 0.3, 0.1, 1.0
+#: a hold of 1 s of sim time before the step: the step setpoint, sent when the reset is
+#: answered, must reach the controller before then (0.67 s of wall time at the 1.5x pace);
+#: 0.1 s and 0.3 s were seen too short on a heavily loaded machine (load average over 14)
+HOLD_S, STEP_M, RUN_S = 1.0, 0.1, 1.7
 #: |ROS - core| allowed: the same loop, up to the rounding of the time arithmetic
 TOL = {'rise_time_s': 1e-3, 'settling_time_s': 2e-3, 'overshoot_pct': 0.05,
        'steady_state_error_m': 1e-5}

@@ -17,7 +17,7 @@ from ca_tuner.scoring.metrics import step_metrics
 from ros_harness import lockstep_step_episode
 
 #: hold before the step [s of sim time]: see test_closed_loop_ros.py
-STEP_M, RUN_S, HOLD_S = 0.1, 1.0, 0.3
+STEP_M, RUN_S, HOLD_S = 0.1, 1.0, 1.0
 TOL = {'rise_time_s': 0.003, 'settling_time_s': 0.01, 'overshoot_pct': 0.3,
        'steady_state_error_m': 1e-4}
 

@@ -3,11 +3,11 @@
 A console script imports its node module before ``main`` runs, and that import (numpy, numba,
 rclpy, the message types) takes a second or more. A Ctrl-C in that window would raise
 :class:`KeyboardInterrupt` inside some import and print a traceback. The console entry points of
-the suite therefore go through :func:`run_main`: it installs handlers that only *record* SIGINT
-and SIGTERM, then imports the program. A signal recorded during the import ends the program at
-once with exit code 0 (nothing had started); one that arrives after the import but before the
-program installs :class:`pneu_util.lifecycle.ShutdownSignals` is handed over to them
-(:func:`take_pending`), so the program stops at its first check.
+the suite therefore go through :func:`run_main`: it installs its own handlers for SIGINT and
+SIGTERM, then imports the program. A signal during the import ends the process at once, from
+the handler, with exit code 0 (nothing had started: no context, no node); one that arrives
+after the import but before the program installs :class:`pneu_util.lifecycle.ShutdownSignals`
+is handed over to them (:func:`take_pending`), so the program stops at its first check.
 
 When the program's ``main`` returns, :func:`run_main` ends the process itself (:func:`exit_now`):
 the exit functions registered with :mod:`atexit` run and the standard streams are flushed, then
@@ -36,11 +36,26 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _pending: int | None = None
 
 
+_importing: str | None = None  # the program module while run_main imports it
+
+
 def _record(signum: int, frame: FrameType | None) -> None:
     global _pending
+    if _importing is not None:  # nothing has started yet: end now, without waiting for
+        # the rest of the imports (they took over 10 s on a heavily loaded machine)
+        _say_stopped(signum)
+        os._exit(0)
     if _pending is not None:  # a second signal: the user insists
         raise SystemExit(128 + signum)
     _pending = signum
+
+
+def _say_stopped(signum: int) -> None:
+    try:
+        sys.stderr.write(f'{sys.argv[0]}: stopped by signal {signum} during start-up\n')
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
 
 
 def install() -> None:
@@ -78,14 +93,19 @@ def run_main(module: str, function: str = 'main') -> NoReturn:
     """Import ``module`` with the recording handlers in force, run ``function()`` and end the
     process with its exit code (:func:`exit_now`).
 
-    Exit code 0 without calling ``function`` when a signal arrived during the import. An
+    A signal during the import ends the process at once with exit code 0 (``function``
+    never runs, nothing had started); one after it is recorded for the program. An
     exception out of ``function`` (``SystemExit`` of argparse included) propagates as usual.
     """
+    global _importing
     install()
-    target = getattr(importlib.import_module(module), function)
+    _importing = module
+    try:
+        target = getattr(importlib.import_module(module), function)
+    finally:
+        _importing = None
     if _pending is not None:
-        print(f'{sys.argv[0]}: stopped by signal {_pending} during start-up', file=sys.stderr,
-              flush=True)
+        _say_stopped(_pending)
         exit_now(0)
     code = target()
     exit_now(int(code) if code is not None else 0)
