@@ -1,5 +1,6 @@
-"""Lint of the whole tree: ruff (STYLE 4: line length 99, pyflakes and pycodestyle rules) and
-a repository that stands alone (STYLE 16: no reference outside the clone)."""
+"""Lint of the whole tree: ruff (STYLE 4: line length 99, pyflakes and pycodestyle rules), mypy
+(STYLE 4: strict on the cores, settings in mypy.ini) and a repository that stands alone
+(STYLE 16: no reference outside the clone)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,17 @@ def test_ruff_finds_nothing() -> None:
     out = subprocess.run([sys.executable, '-m', 'ruff', 'check', 'src', 'test', 'bench',
                           'scripts'], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_mypy_finds_nothing() -> None:
+    """`mypy` (settings in mypy.ini: the packages' source trees, strict on the cores, mypy's
+    default level on the ROS shells and command lines) reports no error."""
+    out = subprocess.run([sys.executable, '-m', 'mypy', '--config-file', 'mypy.ini'], cwd=ROOT,
+                         capture_output=True, text=True)
+    report = out.stdout + out.stderr
+    assert out.returncode == 0, report
+    checked = re.search(r'Success: no issues found in (\d+) source files', out.stdout)
+    assert checked and int(checked.group(1)) >= 50, 'mypy checked too few files:\n' + report
 
 
 #: what a file of a self-contained repository never says: a path into a sibling folder or into

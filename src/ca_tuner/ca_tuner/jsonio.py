@@ -13,12 +13,12 @@ import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import numpy as np
 
 
-def json_value(x: float) -> float | str | None:
+def json_value(x: SupportsFloat) -> float | str | None:
     """A float for strict JSON: finite as is, NaN as ``None`` and +-inf as ``'inf'``/``'-inf'``.
 
     ``float()`` turns the strings back into infinities.

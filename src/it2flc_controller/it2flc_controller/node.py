@@ -121,6 +121,7 @@ class ControllerNode(Node):
         if res.note == SafeReason.PLANT_RESET:
             self.get_logger().info('state flagged STATUS_RESET (plant reset): filters reset')
         elif res.note == SafeReason.CLOCK_JUMP:
+            assert res.previous_stamp_ns is not None  # a clock jump is relative to a stamp
             self.get_logger().warn(
                 f'state stamp went backwards ({res.previous_stamp_ns * 1e-9:.6f} s -> '
                 f'{t_ns * 1e-9:.6f} s: plant restarted or clock reset): filters reset',

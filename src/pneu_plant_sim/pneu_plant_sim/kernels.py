@@ -36,11 +36,7 @@ from .model import FD_MAX, N_STATE
 
 __all__ = ['advance_one', 'rhs_compiled', 'simulate_kernel', 'step_batch_kernel']
 
-_JIT = dict(cache=True, error_model='numpy')
-_INLINE = dict(cache=True, inline='always', error_model='numpy')
-
-
-@numba.njit(**_INLINE)
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _orifice_flow(p_up: float, p_down: float, opening: float, p_crit: float,
                   inv_subsonic_span: float, r_lin: float, reg_slope: float,
                   reg_curvature: float, flow_coeff: float) -> float:  # pragma: no cover
@@ -63,8 +59,8 @@ def _orifice_flow(p_up: float, p_down: float, opening: float, p_crit: float,
     return q if p_up >= p_down else -q
 
 
-@numba.njit(**_INLINE)
-def _constants(table: np.ndarray, b: int) -> tuple:  # pragma: no cover
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _constants(table: np.ndarray, b: int) -> tuple[float, ...]:  # pragma: no cover
     """The constants of parameter set ``b`` (column of ``table``), in the order _rhs unpacks."""
     return (table[K_X_STOP, b], table[K_AREA, b], table[K_DAMPING, b], table[K_INV_MASS, b],
             table[K_V_DEAD, b], table[K_V10, b], table[K_V20, b], table[K_XV_MAX, b],
@@ -75,9 +71,9 @@ def _constants(table: np.ndarray, b: int) -> tuple:  # pragma: no cover
             table[K_U_MAX, b])
 
 
-@numba.njit(**_INLINE)
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: float,
-         k: tuple) -> tuple[float, float, float, float, float]:  # pragma: no cover
+         k: tuple[float, ...]) -> tuple[float, float, float, float, float]:  # pragma: no cover
     """Corrected eqs (1)-(6) for one state; ``u``, ``fd`` already saturated, ``k`` from
     :func:`_constants`. Returns ``(x', v', P1', P2', xv')``."""
     (x_stop, area, damping, inv_mass, v_dead, v10, v20, xv_max, x_leak, p_supply, p_atm,
@@ -119,9 +115,9 @@ def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: 
     return v_eff, acc, dp1, dp2, (spool_gain * u - xv) * inv_tau_v
 
 
-@numba.njit(**_INLINE)
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float, fd: float,
-                 k: tuple, h: float) -> tuple[float, float, float, float, float
+                 k: tuple[float, ...], h: float) -> tuple[float, float, float, float, float
                                               ]:  # pragma: no cover
     """One RK4 substep of ``h`` [s] from the state ``(x0..x4)``, then the projection of
     :func:`pneu_plant_sim.model.project`."""
@@ -145,7 +141,7 @@ def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float
             min(max(x3, p_atm), p_supply), min(max(x4, -xv_max), xv_max))
 
 
-@numba.njit(**_INLINE)
+@numba.njit(cache=True, inline='always', error_model='numpy')
 def _saturated(u: float, fd: float, u_max: float) -> tuple[float, float]:  # pragma: no cover
     """Inputs saturated to ``+-u_max`` [V] and ``+-FD_MAX`` [N]; NaN counts as 0."""
     u = 0.0 if not (u == u) else u
@@ -153,7 +149,7 @@ def _saturated(u: float, fd: float, u_max: float) -> tuple[float, float]:  # pra
     return min(max(u, -u_max), u_max), min(max(fd, -FD_MAX), FD_MAX)
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, error_model='numpy')
 def advance_one(state: np.ndarray, u: float, fd: float, table: np.ndarray, h: float,
                 n: int) -> None:  # pragma: no cover
     """Advance one state (5,) in place by ``n`` RK4 substeps of ``h`` [s], ``u`` [V] and
@@ -166,7 +162,7 @@ def advance_one(state: np.ndarray, u: float, fd: float, table: np.ndarray, h: fl
     state[0], state[1], state[2], state[3], state[4] = x0, x1, x2, x3, x4
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, error_model='numpy')
 def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                    h: float, n: int) -> None:  # pragma: no cover
     """Advance ``states`` (5, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD)."""
@@ -182,7 +178,7 @@ def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.
                 u_sat[b], fd_sat[b], _constants(table, b), h)
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, error_model='numpy')
 def step_batch_kernel(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                       h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
     """One control period for B trajectories: ``x`` (B, 5), ``u`` and ``fd`` (B,), ``table``
@@ -198,7 +194,7 @@ def step_batch_kernel(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.nd
             out[b, i] = states[i, b]
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, error_model='numpy')
 def simulate_kernel(x0: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                     h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
     """Whole open-loop runs: ``x0`` (B, 5), ``u`` and ``fd`` (N, B) per period, ``table``
@@ -217,7 +213,7 @@ def simulate_kernel(x0: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.nda
                 out[b, t + 1, i] = states[i, b]
 
 
-@numba.njit(**_JIT)
+@numba.njit(cache=True, error_model='numpy')
 def _rhs_rows(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
               out: np.ndarray) -> None:  # pragma: no cover
     """:func:`_rhs` of each row of ``x`` (B, 5) with its set's constants; into ``out``."""

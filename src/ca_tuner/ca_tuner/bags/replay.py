@@ -39,7 +39,8 @@ class Schedule(NamedTuple):
         a looped replay starts there.
     """
 
-    index: np.ndarray
+    # the field shadows tuple.index (a method); its name is part of the record's API
+    index: np.ndarray  # type: ignore[assignment]
     due_ns: np.ndarray
     duration_ns: int
 

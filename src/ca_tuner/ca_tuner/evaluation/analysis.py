@@ -6,7 +6,7 @@ of the loops (poles, gain and phase margins, section 9).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import optimize as sopt
@@ -223,8 +223,8 @@ def loop_tf(config: ControllerConfig, params: PlantParams, dt_s: float = 1.0e-3
                            np.polymul([config.ka * config.ki], den_c))
         den_c = np.polymul(den_c, [1.0, 0.0])
     pade_n, pade_d = [-dt_s / 4.0, 1.0], [dt_s / 4.0, 1.0]
-    num = np.polymul(np.polymul(num_c, ng), pade_n)
-    den = np.polymul(np.polymul(den_c, dg), pade_d)
+    num = cast(Array, np.polymul(np.polymul(num_c, ng), pade_n))  # numpy: floating[Any]
+    den = cast(Array, np.polymul(np.polymul(den_c, dg), pade_d))
     return np.trim_zeros(num, 'f'), np.trim_zeros(den, 'f'), {'du_de_v_per_m': k_e,
                                                               'du_dde_v_s_per_m': k_de}
 

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from ca_tuner.jsonio import json_safe
 from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
 from ca_tuner.scoring.profile import Profile
-from ca_tuner.scoring.cost import CostWeights, trajectory_cost
+from ca_tuner.scoring.cost import CostWeights, Mode, trajectory_cost
 from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.metrics import step_metrics
 from it2flc_controller import ControllerConfig
@@ -37,7 +37,7 @@ REPORT_VERSION = 1
 CONTROLLER_TYPES = ('it2', 't1', 'pid')
 #: ``'paper'``: PD-like, no pressure feedback (k_pf = 0); ``'pf'``: k_pf tuned as well.
 STRUCTURES = ('paper', 'pf')
-TUNING_MODES = ('nominal', 'worst')
+TUNING_MODES: tuple[Mode, ...] = ('nominal', 'worst')
 PRIMARY_MODE = 'worst'
 PRIMARY = 'it2_pf_worst'
 STEP_SIZES_M = (0.05, 0.1, 0.2)

@@ -36,7 +36,7 @@ from ca_tuner.evaluation.common import (
 from ca_tuner.optim.ca import CulturalAlgorithm
 from ca_tuner.scoring.closed_loop import ClosedLoopResult
 from ca_tuner.scoring.profile import Profile
-from ca_tuner.scoring.cost import CostWeights, make_cost
+from ca_tuner.scoring.cost import CostWeights, Mode, make_cost
 from ca_tuner.scoring.metrics import tracking_metrics
 from ca_tuner.tuning.offline import offline_space
 from it2flc_controller import ControllerConfig
@@ -57,7 +57,7 @@ class Tuned:
     record: dict[str, Any]
 
 
-def tune_slot(ctype: str, structure: str, mode: str, budget: Budget, seed: int,
+def tune_slot(ctype: str, structure: str, mode: Mode, budget: Budget, seed: int,
           weights: CostWeights, log: Callable[[str], None],
           warm: ControllerConfig | None = None) -> Tuned:
     """One CA run; the first individual is the controller default, the second (robust runs)

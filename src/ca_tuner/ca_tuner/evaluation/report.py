@@ -147,7 +147,8 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
     # 1 -------------------------------------------------------------- open loop (Fig 6)
     t0 = time.perf_counter()
     rep['open_loop'], ol_data = run_open_loop(nominal)
-    np.savez_compressed(out / 'data' / 'open_loop.npz', **ol_data)
+    # numpy's stub matches **kwds against its allow_pickle: bool keyword
+    np.savez_compressed(out / 'data' / 'open_loop.npz', **ol_data)  # type: ignore[arg-type]
     walls['open_loop'] = time.perf_counter() - t0
 
     # 2 -------------------------------------------------------------------- tuning
@@ -188,6 +189,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                         'hit_stop': bool(res.hit_stop[i])}
         rep['steps'][name] = {'size_m': size, 't_end_s': budget.step_t_end_s,
                               'trace_file': f'data/{name}.npz', 'controllers': sec}
+        assert res.pressure_1_pa is not None and res.pressure_2_pa is not None  # record 'full'
         np.savez_compressed(out / 'data' / f'{name}.npz', controllers=np.array(keys),
                             t_s=res.t_s, setpoint_m=res.setpoint_m, position_m=res.position_m,
                             command_v=res.command_v, saturated=res.saturated,

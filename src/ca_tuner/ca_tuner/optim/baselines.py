@@ -113,7 +113,7 @@ def de_search(
                f'(needs >= {2 * pop_n})')
         raise TunerError(msg)
     gen = to_rng(rng)
-    counter = {'nfev': 0, 'n_bad': 0, 'best_f': math.inf, 'best_x': None}
+    counter: dict[str, Any] = {'nfev': 0, 'n_bad': 0, 'best_f': math.inf, 'best_x': None}
     history: list[float] = []
 
     def wrapped(z: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -83,7 +83,7 @@ class BeliefSpace:
             np.sign(self.s_x - x),
             np.where(x < self.l, 1.0, np.where(x > self.u, -1.0, 0.0)),
         )
-        return x + np.where(direction == 0.0, z, direction * np.abs(z))  # type: ignore[no-any-return]
+        return x + np.where(direction == 0.0, z, direction * np.abs(z))
 
     def snapshot(self) -> dict[str, NDArray[np.float64] | float]:
         """Copy: ``situational_x``, ``situational_cost``, ``lower``, ``upper``, ``lower_cost``,

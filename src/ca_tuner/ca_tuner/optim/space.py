@@ -217,7 +217,8 @@ class SearchSpace:
             msg = f'expected shape ({self.n},) or (k, {self.n}), got {arr.shape!r}'
             raise TunerError(msg)
         arr[..., self._log] = 10.0 ** arr[..., self._log]
-        return np.clip(arr, self._bounds[:, 0], self._bounds[:, 1])
+        clipped: NDArray[np.float64] = np.clip(arr, self._bounds[:, 0], self._bounds[:, 1])
+        return clipped
 
     def to_dict(self, x: ArrayLike) -> dict[str, float]:
         """One candidate ``(n,)`` as ``{name: value}``."""

@@ -4,16 +4,16 @@
 system tests. It talks only to what a real axis also offers (``state``, ``valve_command``,
 ``setpoint``, ``controller_state``, the controller's parameter services); the sim's
 ``plant_sim/reset`` service is used when it exists, otherwise the runner waits for the axis to
-come to rest. The time base of an episode is the state stamps (sim time in lockstep).
+come to rest. The time base of an episode is the state stamps (sim time in lockstep). The
+rules that judge an episode (safety aborts, invalid episodes, the reset-step window) are the
+ROS-free monitors of :mod:`ca_tuner.tuning.episode_monitor`; this node feeds them the messages.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,71 +30,28 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 
 from ca_tuner.bags.io import BagWriter
-from ca_tuner.scoring.profile import Profile as SetpointProfile
 from ca_tuner.errors import TunerError
-
-#: a setpoint profile: time since the episode's start [s] -> position [m]
-Profile = Callable[[float], float]
-#: why an episode with a ``STATUS_UNCOMMANDED`` state is invalid
-UNCOMMANDED = ('the plant advanced without the command of its state at t = {t:.6f} s '
-               '(STATUS_UNCOMMANDED: a lockstep timeout, or no controller answered)')
+from ca_tuner.tuning.episode_monitor import (UNCOMMANDED, EpisodeMonitor, EpisodeResult, Profile,
+                                             ProfileMonitor, SafetyLimits, StepWindowMonitor,
+                                             Verdict, profile_function, step_profile)
 
 
-def profile_function(profile: SetpointProfile, start_m: float = 0.0) -> Profile:
-    """The setpoint function ``t -> start_m + profile.offset(t)`` of a closed-loop profile."""
-    return lambda t: start_m + float(profile.offset(t))
-
-
-def step_profile(start_m: float, size_m: float, step_time_s: float) -> Profile:
-    """Hold ``start_m`` until ``step_time_s``, then ``start_m + size_m``."""
-    return profile_function(SetpointProfile.step(size_m, step_time_s), start_m)
-
-
-@dataclass(frozen=True)
-class SafetyLimits:
-    """Limits that abort an episode (scored as failed).
-
-    Attributes
-    ----------
-    max_error_m : float
-        Largest allowed |r - y| beyond the step size [m].
-    min_pressure_pa, max_pressure_pa : float
-        Band of both chamber pressures [Pa abs].
-    max_saturated_s : float
-        Longest allowed run of consecutive saturated commands [s].
-    """
-
-    max_error_m: float = 0.05
-    min_pressure_pa: float = 0.9e5
-    max_pressure_pa: float = 8.0e5
-    max_saturated_s: float = 0.5
-
-
-@dataclass(frozen=True)
-class EpisodeResult:
-    """Outcome of one episode."""
-
-    bag: Path | None
-    completed: bool
-    message: str
-    n_states: int
-    duration_s: float
-    #: False if the episode says nothing about the gains and should be rerun: the controller
-    #: did not take a setpoint change within ``setpoint_timeout_s`` (a lost DDS sample, or
-    #: the runner fell behind the lockstep sim and published the change late), or the plant
-    #: advanced without the command of a state (``STATUS_UNCOMMANDED``: a lockstep timeout)
-    valid: bool = True
-
-
-def _to_param_msg(name: str, value: Any) -> ParameterMsg:
-    return Parameter(name, value=value).to_parameter_msg()
+def _until(condition: Callable[[], bool], timeout_s: float, period_s: float) -> bool:
+    """Poll ``condition`` every ``period_s`` [s] for at most ``timeout_s`` [s, wall]."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(period_s)
+    return False
 
 
 class EpisodeRunner(Node):
     """An rclpy node that drives episodes on one axis (namespace ``ns``).
 
     Spins in a background thread; the public methods block until done and are meant to be
-    called from the main thread.
+    called from the main thread. The safety and validity rules are the ROS-free monitors of
+    :mod:`ca_tuner.tuning.episode_monitor`.
     """
 
     def __init__(self, ns: str = '', *, use_sim_time: bool = True, name: str = 'episode_runner'
@@ -103,22 +60,15 @@ class EpisodeRunner(Node):
                          parameter_overrides=[Parameter('use_sim_time', value=use_sim_time)])
         self.ns = ns.rstrip('/')
         self._lock = threading.RLock()
-        self._bag: BagWriter | None = None
-        self._profile: Profile | None = None
-        self._t0_ns: int | None = None
         self._last_state: ActuatorState | None = None
-        self._n_states = 0
-        self._last_r: float | None = None
         self._diag_setpoint: float | None = None
-        self._setpoint_timeout_s: float | None = None
-        self._r_change_t = 0.0
-        self._r_publish_t = 0.0
-        self._invalid: str | None = None
-        self._taken_t: float | None = None
-        self._abort: str | None = None
-        self._sat_run_ns = 0
-        self._limits = SafetyLimits()
-        self._step_size = 0.0
+        # run_episode: the bag and the monitor of the profile episode
+        self._bag: BagWriter | None = None
+        self._monitor: ProfileMonitor | None = None
+        # run_reset_step: the bag, the monitor of its window, messages before the window is known
+        self._wbag: BagWriter | None = None
+        self._step: StepWindowMonitor | None = None
+        self._prebuf: list[tuple[str, int, bytes]] = []
         self._sp_pub = self.create_publisher(PositionSetpoint, 'setpoint', QoSProfile(depth=10))
         # best effort (matches any publisher) with deep queues so that bursts are not lost
         deep = QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability)
@@ -136,18 +86,6 @@ class EpisodeRunner(Node):
         self._reset = self._svc.create_client(Reset, f'{self.ns}/plant_sim/reset')
         self._svc_executor = EventsExecutor()
         self._svc_executor.add_node(self._svc)
-        # deterministic step episodes (run_reset_step): a window of stamps to keep
-        self._wbag: BagWriter | None = None
-        self._window: tuple[int, int] | None = None
-        self._prebuf: list[tuple[str, int, bytes]] = []
-        self._seen_end = False
-        self._taken_ns: int | None = None
-        self._target: float | None = None
-        self._step_ns = 0
-        self._start_m = 0.0
-        self._last_seq: int | None = None
-        self._lost = 0
-        self._n_window = 0
         self._executor = EventsExecutor()
         self._executor.add_node(self)
         self._spinning = True
@@ -176,12 +114,9 @@ class EpisodeRunner(Node):
     def wait_for_axis(self, timeout_s: float = 20.0) -> None:
         """Block until states arrive, the controller's parameter services and the setpoint
         subscription are up."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if (self._last_state is not None and self._params.services_are_ready()
-                    and self._sp_pub.get_subscription_count() > 0):
-                return
-            time.sleep(0.05)
+        if _until(lambda: (self._last_state is not None and self._params.services_are_ready()
+                           and self._sp_pub.get_subscription_count() > 0), timeout_s, 0.05):
+            return
         missing = [w for w, ok in (('state', self._last_state is not None),
                                    ('controller parameters', self._params.services_are_ready()),
                                    ('setpoint subscriber', self._sp_pub.get_subscription_count()))
@@ -215,13 +150,10 @@ class EpisodeRunner(Node):
             res = self._wait(self._reset.call_async(Reset.Request()), 20.0, 'plant reset')
             if not res.success:
                 raise TunerError(f'plant reset refused: {res.message}')
-            return res.message
-        deadline = time.monotonic() + settle_timeout_s
-        while time.monotonic() < deadline:
-            s = self._last_state
-            if s is not None and abs(s.velocity) < 1e-3:
-                return 'no reset service: axis at rest'
-            time.sleep(0.01)
+            return str(res.message)
+        if _until(lambda: self._last_state is not None and abs(self._last_state.velocity) < 1e-3,
+                  settle_timeout_s, 0.01):
+            return 'no reset service: axis at rest'
         raise TunerError(f'axis did not come to rest within {settle_timeout_s} s')
 
     def publish_setpoint(self, position: float, stamp: Any = None) -> None:
@@ -231,20 +163,16 @@ class EpisodeRunner(Node):
         self._sp_pub.publish(msg)
         with self._lock:
             self._record('setpoint', msg)
-        self._last_r = float(position)
 
     def wait_for_rest(self, position_m: float, *, tol_m: float = 1e-3,
                       tol_m_s: float = 5e-3, timeout_s: float = 2.0) -> bool:
         """Block until the axis is within ``tol_m`` [m] of ``position_m`` and slower than
         ``tol_m_s`` [m/s]; False after ``timeout_s`` [s, wall] (not an error)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        def at_rest() -> bool:
             s = self._last_state
-            if s is not None and abs(s.position - position_m) <= tol_m \
-                    and abs(s.velocity) <= tol_m_s:
-                return True
-            time.sleep(0.002)
-        return False
+            return (s is not None and abs(s.position - position_m) <= tol_m
+                    and abs(s.velocity) <= tol_m_s)
+        return _until(at_rest, timeout_s, 0.002)
 
     def confirm_setpoint(self, position: float, timeout_s: float = 5.0,
                          repeat_s: float = 0.2) -> None:
@@ -283,70 +211,44 @@ class EpisodeRunner(Node):
             stamp = stamp_ns(msg.header.stamp)
             if self._bag is not None:
                 self._bag.write_cdr(topic, serialize_message(msg), stamp)
-            if self._wbag is not None:
-                self._record_window(topic, msg, stamp)
+            if self._wbag is not None and self._step is not None:
+                keep = self._step.keep(topic, msg, stamp)
+                if keep is None:  # reset not answered yet: keep until the window is known
+                    self._prebuf.append((topic, stamp, serialize_message(msg)))
+                elif keep:
+                    self._wbag.write_cdr(topic, serialize_message(msg), stamp)
 
     def _on_diag(self, msg: ControllerState) -> None:
         self._diag_setpoint = float(msg.setpoint)
-        if (self._profile is not None and self._taken_t is None and self._t0_ns is not None
-                and self._diag_setpoint == self._last_r):
-            stamp = stamp_ns(msg.header.stamp)
-            self._taken_t = (stamp - self._t0_ns) * 1e-9
+        monitor = self._monitor
+        if monitor is not None:
+            monitor.on_controller_state(self._diag_setpoint, bool(msg.saturated),
+                                        stamp_ns(msg.header.stamp))
         self._record('controller_state', msg)
-        if self._bag is not None and self._profile is not None:
-            if msg.saturated:
-                self._sat_run_ns += 1_000_000
-                if self._sat_run_ns * 1e-9 > self._limits.max_saturated_s:
-                    self._abort = f'saturated for more than {self._limits.max_saturated_s} s'
-            else:
-                self._sat_run_ns = 0
 
     def _on_state(self, msg: ActuatorState) -> None:
         self._last_state = msg
         if self._wbag is not None:
             self._record('state', msg)
-        if self._bag is None or self._profile is None:
-            return
         with self._lock:
+            monitor = self._monitor
+            if monitor is None:
+                return
             self._record('state', msg)
-            stamp = stamp_ns(msg.header.stamp)
-            if msg.status & ActuatorState.STATUS_UNCOMMANDED:
-                self._invalid = UNCOMMANDED.format(t=stamp * 1e-9)
-            if self._t0_ns is None:
-                self._t0_ns = stamp
-            self._n_states += 1
-            t = (stamp - self._t0_ns) * 1e-9
-            self._t_last = t
-            r = self._profile(t)
-            if r != self._last_r:
+            r = monitor.on_state(msg, stamp_ns(msg.header.stamp), self._diag_setpoint)
+            if r is not None:
                 self.publish_setpoint(r, msg.header.stamp)
-                self._r_change_t = self._r_publish_t = t
-                self._taken_t = None
-            elif self._setpoint_timeout_s is not None and self._diag_setpoint != r:
-                if t - self._r_change_t > self._setpoint_timeout_s:
-                    self._invalid = (f'the controller did not take the setpoint {r!r} m within '
-                                     f'{self._setpoint_timeout_s} s (state time)')
-                elif t - self._r_publish_t >= 0.005:  # again, in case the sample was lost
-                    self.publish_setpoint(r, msg.header.stamp)
-                    self._r_publish_t = t
-            lim = self._limits
-            if not (math.isfinite(msg.position) and abs(r - msg.position)
-                    <= abs(self._step_size) + lim.max_error_m):
-                self._abort = f'position {msg.position!r} m left the band around {r} m'
-            for p in (msg.pressure_1, msg.pressure_2):
-                if not (lim.min_pressure_pa <= p <= lim.max_pressure_pa):
-                    self._abort = f'pressure {p!r} Pa outside the safety band'
 
     # ------------------------------------------------------------------ episodes
-    def _wait_episode(self, running: Callable[[], bool], wall_timeout_s: float
-                      ) -> tuple[str, bool, bool]:
+    @staticmethod
+    def _wait_episode(running: Callable[[], bool], monitor: EpisodeMonitor,
+                      wall_timeout_s: float) -> Verdict:
         """Wait while ``running()``; ``(message, completed, valid)`` of the episode."""
         deadline = time.monotonic() + wall_timeout_s
         while running():
-            if self._invalid:
-                return f'invalid: {self._invalid}', False, False
-            if self._abort:
-                return f'aborted: {self._abort}', False, True
+            verdict = monitor.verdict()
+            if verdict is not None:
+                return verdict
             if time.monotonic() > deadline:
                 return f'wall timeout after {wall_timeout_s} s', False, True
             time.sleep(0.002)
@@ -366,82 +268,38 @@ class EpisodeRunner(Node):
         ``after_change_s`` [s, state time] the recording goes on at least that long after
         the controller took the last setpoint change: the runner sees the states late when
         it falls behind the lockstep sim, so its setpoints reach the controller late, and
-        this keeps the recorded response after the step as long as asked.
+        this keeps the recorded response after the step as long as asked. The rules are
+        :class:`~ca_tuner.tuning.episode_monitor.ProfileMonitor`'s.
 
         Before recording, the first setpoint ``profile(0.0)`` is confirmed
         (:meth:`confirm_setpoint`, ``confirm_timeout_s`` [s, wall]; None skips it): right
         after start-up the first setpoints can arrive late, and an episode would then record
         an axis that ignores its setpoint.
         """
+        first = profile(0.0)
         if confirm_timeout_s is not None:
-            self.confirm_setpoint(profile(0.0), timeout_s=confirm_timeout_s)
-        self._limits = limits or SafetyLimits()
-        self._step_size = step_size_m
-        self._abort = None
-        self._sat_run_ns = 0
-        self._n_states = 0
-        self._t0_ns = None
-        self._t_last = 0.0
-        self._last_r = None
-        self._setpoint_timeout_s = setpoint_timeout_s
-        self._r_change_t = self._r_publish_t = 0.0
-        self._invalid = None
-        self._taken_t = None
-
-        def running() -> bool:
-            if self._t_last < duration_s:
-                return True
-            if after_change_s is None:
-                return False
-            return self._taken_t is None or self._t_last < self._taken_t + after_change_s
+            self.confirm_setpoint(first, timeout_s=confirm_timeout_s)
+        monitor = ProfileMonitor(profile, duration_s, published_m=first, limits=limits,
+                                 step_size_m=step_size_m, setpoint_timeout_s=setpoint_timeout_s,
+                                 after_change_s=after_change_s)
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns) if bag_path else None
         with self._lock:
-            self._bag = bag
-            self._profile = profile
+            self._bag, self._monitor = bag, monitor
             # stamp the first setpoint in the states' time base (the last state's stamp), not
             # the node's clock: with several axes (each its own sim clock) or wall time in the
             # runner, the node clock may lie ahead of this axis' stamps and the setpoint would
             # then be logged after the states it applies to
             last = self._last_state
-        self.publish_setpoint(profile(0.0), last.header.stamp if last is not None else None)
+            self.publish_setpoint(first, last.header.stamp if last is not None else None)
         try:
-            message, completed, valid = self._wait_episode(running, wall_timeout_s)
+            message, completed, valid = self._wait_episode(monitor.running, monitor,
+                                                           wall_timeout_s)
         finally:
             with self._lock:
-                self._profile = None
-                self._bag = None
+                self._monitor, self._bag = None, None
                 path = bag.close() if bag else None
         return EpisodeResult(bag=path, completed=completed, message=message,
-                             n_states=self._n_states, duration_s=self._t_last, valid=valid)
-
-    def _record_window(self, topic: str, msg: Any, stamp: int) -> None:
-        """Keep a message of a :meth:`run_reset_step` episode if stamped inside its window."""
-        if self._window is None:  # reset not answered yet: keep until the window is known
-            self._prebuf.append((topic, stamp, serialize_message(msg)))
-            return
-        lo, hi = self._window
-        if lo <= stamp <= hi:
-            self._wbag.write_cdr(topic, serialize_message(msg), stamp)  # type: ignore[union-attr]
-            if topic == 'state':
-                self._n_window += 1
-                if msg.status & ActuatorState.STATUS_UNCOMMANDED and self._invalid is None:
-                    self._invalid = UNCOMMANDED.format(t=stamp * 1e-9)
-                if self._last_seq is not None and msg.sequence != self._last_seq + 1:
-                    self._lost += 1
-                self._last_seq = msg.sequence
-                lim = self._limits
-                r = self._target if stamp >= self._step_ns else self._start_m
-                if not (math.isfinite(msg.position)
-                        and abs(r - msg.position) <= abs(self._step_size) + lim.max_error_m):
-                    self._abort = f'position {msg.position!r} m left the band around {r} m'
-                for p in (msg.pressure_1, msg.pressure_2):
-                    if not (lim.min_pressure_pa <= p <= lim.max_pressure_pa):
-                        self._abort = f'pressure {p!r} Pa outside the safety band'
-            elif (topic == 'controller_state' and self._taken_ns is None
-                  and msg.setpoint == self._target):
-                self._taken_ns = stamp
-        if topic == 'state' and stamp >= hi:
-            self._seen_end = True
+                             n_states=monitor.n_states, duration_s=monitor.t_s, valid=valid)
 
     def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
                        bag_path: Path | str, *, storage: str = 'mcap',
@@ -457,16 +315,13 @@ class EpisodeRunner(Node):
         ``[t_r, t_r + hold_s + episode_s]``. The episode then does not depend on how far this
         node lags behind a lockstep sim, as long as no message is lost (pace the sim with
         ``lockstep_max_rtf`` if this node cannot keep up). ``valid`` is False if the
-        controller took the step at another instant (the setpoint came too late).
+        controller took the step at another instant (the setpoint came too late); the rules
+        are :class:`~ca_tuner.tuning.episode_monitor.StepWindowMonitor`'s.
         """
-        self._limits = limits or SafetyLimits()
-        self._step_size, self._start_m = step_m, start_m
-        self._abort, self._invalid, self._seen_end, self._taken_ns = None, None, False, None
-        self._last_seq, self._lost, self._n_window = None, 0, 0
-        self._target = float(start_m + step_m)
+        monitor = StepWindowMonitor(start_m, step_m, hold_s, episode_s, limits)
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
         with self._lock:
-            self._window, self._prebuf, self._wbag = None, [], bag
+            self._step, self._prebuf, self._wbag = monitor, [], bag
         message, completed, valid = 'completed', True, True
         try:
             if not self._reset.wait_for_service(timeout_sec=2.0):
@@ -475,9 +330,8 @@ class EpisodeRunner(Node):
             if not res.success:
                 raise TunerError(f'plant reset refused: {res.message!r}')
             t_r = stamp_ns(res.first_stamp)
-            self._step_ns = t_r + round(hold_s * 1e9)
-            t_end = self._step_ns + round(episode_s * 1e9)
-            for position, t in ((start_m, t_r), (self._target, self._step_ns)):
+            step_ns, _ = monitor.schedule(t_r)
+            for position, t in ((start_m, t_r), (monitor.target_m, step_ns)):
                 msg = PositionSetpoint(position=float(position))
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
                 self._sp_pub.publish(msg)
@@ -485,29 +339,20 @@ class EpisodeRunner(Node):
                     bag.write_cdr('setpoint', serialize_message(msg), t)
             with self._lock:
                 early = sorted(self._prebuf, key=lambda item: item[1])
-                self._window, self._prebuf = (t_r, t_end), []
+                lo, hi = monitor.open()
+                self._prebuf = []
                 for topic, t, data in early:
-                    if t_r <= t <= t_end:
+                    if lo <= t <= hi:
                         bag.write_cdr(topic, data, t)
-            message, completed, valid = self._wait_episode(lambda: not self._seen_end,
-                                                           wall_timeout_s)
+            verdict = self._wait_episode(lambda: not monitor.seen_end, monitor, wall_timeout_s)
             time.sleep(0.05)  # the command and diagnostics of the last state
-            if completed and self._invalid:
-                valid, message = False, f'invalid: {self._invalid}'
-            elif completed and self._taken_ns != self._step_ns:
-                valid = False
-                message = (f'invalid: the controller took the step at t_ns={self._taken_ns}, '
-                           f'not at the scheduled {self._step_ns}')
-            elif completed and self._lost:
-                valid = False
-                message = (f'invalid: {self._lost} gap(s) in the state sequence (this node lost '
-                           'states: pace the sim with lockstep_max_rtf)')
+            message, completed, valid = monitor.final(verdict)
         finally:
             with self._lock:
-                self._wbag, self._window, self._prebuf = None, None, []
+                self._wbag, self._step, self._prebuf = None, None, []
                 path = bag.close()
         return EpisodeResult(bag=path, completed=completed, message=message,
-                             n_states=self._n_window, duration_s=hold_s + episode_s,
+                             n_states=monitor.n_states, duration_s=hold_s + episode_s,
                              valid=valid)
 
     def close(self) -> None:
@@ -521,4 +366,5 @@ class EpisodeRunner(Node):
         self.destroy_node()
 
 
-__all__ = ['EpisodeRunner', 'EpisodeResult', 'SafetyLimits', 'profile_function', 'step_profile']
+__all__ = ['UNCOMMANDED', 'EpisodeResult', 'EpisodeRunner', 'SafetyLimits', 'profile_function',
+           'step_profile']

@@ -24,15 +24,12 @@ times episodes by the state stamps and needs no clock.
 
 from __future__ import annotations
 
-import array
-import math
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
@@ -43,51 +40,17 @@ from pneu_util.lifecycle import init
 
 from it2flc_controller import ControllerConfig
 
-from ca_tuner.bags.io import STORAGES, read_trace
+from ca_tuner.bags.io import read_trace
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import write_json_atomic
-from ca_tuner.ros.episode_node import EpisodeRunner, SafetyLimits, step_profile
-from ca_tuner.scoring.cost import resolve_variable
-from ca_tuner.tuning.offline import offline_space, write_params_yaml
-from ca_tuner.tuning.online import (COSTS, EpisodeRecord, OnlineTuning, candidate_params,
-                                    cost_weights, refused_cost, trace_cost)
-
-_D = Parameter.Type.DOUBLE_ARRAY
-#: name -> (default, description with unit)
-PARAMS: dict[str, tuple[Any, str]] = {
-    'namespaces': ([''], "axes used in parallel, each with plant_sim + controller ('' = root)"),
-    'output_dir': ('out/tuner', 'run folder: bags, checkpoint, controller.yaml, summary.json'),
-    'population': (20, 'CA population size p [-] (Table 3: 20)'),
-    'iterations': (50, 'CA generations after the initial population [-] (Table 3: 50)'),
-    'alpha': (0.3, 'CA step scale relative to the normative interval [-] (Table 3: 0.3)'),
-    'beta': (0.5, 'CA probability of situational influence per variable [-] (Table 3: 0.5)'),
-    'acceptance': (0.35, 'CA accepted fraction of the population [-] (Table 3: 0.35)'),
-    'seed': (0, 'CA random seed [-]'),
-    'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1])'),
-    'lower_bounds': (_D, 'lower bounds per variable, unit of each parameter (empty: defaults)'),
-    'upper_bounds': (_D, 'upper bounds per variable, unit of each parameter (empty: defaults)'),
-    'include_current': (True, "the controllers' current values are candidate 0 of generation 0"),
-    'start_m': (0.0, 'position held before the step (the plant reset position) [m]'),
-    'step_m': (0.1, 'step size [m]'),
-    'hold_s': (0.2, 'hold before the step, not scored [s, state time]'),
-    'episode_s': (1.0, 'recorded and scored time after the step [s, state time]'),
-    'storage': ('mcap', "bag storage: 'mcap' or 'sqlite3'"),
-    'cost': ('ise', "'ise' (paper eq 20) or 'penalized' (tune_offline's default weights)"),
-    'failure_cost': (1.0e3, 'cost of a failed episode, x1..x2 graded [m^2 s]'),
-    'end_stop_m': (0.25, 'end stops at +-end_stop_m; reaching one fails the episode [m]'),
-    'max_error_m': (0.05, 'safety: abort if |r - y| exceeds |step_m| + this [m]'),
-    'min_pressure_pa': (0.9e5, 'safety: abort below this chamber pressure [Pa abs]'),
-    'max_pressure_pa': (8.0e5, 'safety: abort above this chamber pressure [Pa abs]'),
-    'max_saturated_s': (0.5, 'safety: abort after this long saturated without a break [s]'),
-    'episode_timeout_s': (60.0, 'abort an episode after this wall time [s]'),
-    'setpoint_timeout_s': (0.5, 'rerun an episode if the controller takes a setpoint change '
-                                'later than this [s, state time]'),
-    'settle_timeout_s': (2.0, 'before the reset, wait this long at most for the axis to rest '
-                              'at start_m [s, wall]'),
-    'max_gap_s': (0.02, 'rerun an episode whose recorded states have a longer gap [s]'),
-    'max_retries': (3, 'reruns of an invalid episode before the tuner gives up [-]'),
-    'axis_timeout_s': (30.0, 'wait this long for each axis to come up [s, wall]'),
-}
+from ca_tuner.ros.episode_node import EpisodeResult, EpisodeRunner, step_profile
+from ca_tuner.tuning.episode_monitor import state_gap_reason
+from ca_tuner.tuning.offline import write_params_yaml
+from ca_tuner.tuning.online import (EpisodeRecord, OnlineTuning, candidate_params, cost_weights,
+                                    refused_cost, trace_cost)
+from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, Invalid, candidate_values,
+                                      check_settings, plain_params, retry_invalid,
+                                      safety_limits)
 
 
 class TunerNode(Node):
@@ -96,6 +59,8 @@ class TunerNode(Node):
     def __init__(self) -> None:
         super().__init__('tuner')
         for name, (default, text) in PARAMS.items():
+            if default is DOUBLE_ARRAY:  # empty by default: declared by its type
+                default = Parameter.Type.DOUBLE_ARRAY
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         self.runners: list[EpisodeRunner] = []
         self._base: dict[str, Any] = {}
@@ -108,29 +73,8 @@ class TunerNode(Node):
         return [] if value is None else value
 
     def _settings(self) -> dict[str, Any]:
-        """Parameters, checked (:class:`TunerError` naming the bad one)."""
-        s = {name: self._p(name) for name in PARAMS}
-        s['namespaces'] = ['/' + n.strip('/') if n.strip('/') else '' for n in s['namespaces']]
-        if not s['namespaces'] or len(set(s['namespaces'])) != len(s['namespaces']):
-            raise TunerError(f"namespaces must be distinct and not empty, got {s['namespaces']!r}")
-        if s['storage'] not in STORAGES or s['cost'] not in COSTS:
-            raise TunerError(f"storage {s['storage']!r} (one of {sorted(STORAGES)}) or cost "
-                             f"{s['cost']!r} (one of {sorted(COSTS)}) unknown")
-        for name in ('hold_s', 'episode_s', 'episode_timeout_s', 'axis_timeout_s',
-                     'failure_cost', 'end_stop_m', 'max_error_m', 'max_saturated_s',
-                     'setpoint_timeout_s', 'settle_timeout_s', 'max_gap_s'):
-            if not (math.isfinite(s[name]) and s[name] > 0.0):
-                raise TunerError(f'{name} = {s[name]!r} must be positive')
-        if s['max_retries'] < 0 or s['population'] < 2 or s['iterations'] < 0:
-            raise TunerError(f"max_retries {s['max_retries']!r} and iterations "
-                             f"{s['iterations']!r} must be >= 0, population "
-                             f"{s['population']!r} >= 2")
-        lo, hi, names = list(s['lower_bounds']), list(s['upper_bounds']), list(s['variables'])
-        if len(lo) != len(hi) or (lo and len(lo) != len(names)):
-            raise TunerError(f'lower_bounds {lo!r} and upper_bounds {hi!r} need one value per '
-                             f'variable {names!r} (or both empty for the defaults)')
-        s['space'] = offline_space(names, dict(zip(names, zip(lo, hi))) if lo else None)
-        return s
+        """Parameters, checked (:func:`~ca_tuner.tuning.settings.check_settings`)."""
+        return check_settings({name: self._p(name) for name in PARAMS})
 
     def run(self) -> int:
         """Tune, apply, save; returns the exit code."""
@@ -142,7 +86,7 @@ class TunerNode(Node):
             runner.wait_for_axis(s['axis_timeout_s'])
         self._has_reset = [runner.has_reset() for runner in self.runners]
         names = list(ControllerConfig().to_params())
-        self._base = _plain(self.runners[0].get_params(names))
+        self._base = plain_params(self.runners[0].get_params(names))
         space = s['space']
         x0 = None
         current = candidate_values(space.names, self._base)
@@ -152,8 +96,7 @@ class TunerNode(Node):
             self.get_logger().warn(f'current gains {current} lie outside the bounds '
                                    f'{space.bounds.tolist()}: not a candidate')
         weights = cost_weights(s['cost'], s['failure_cost'])
-        limits = SafetyLimits(s['max_error_m'], s['min_pressure_pa'], s['max_pressure_pa'],
-                              s['max_saturated_s'])
+        limits = safety_limits(s)
 
         out = Path(s['output_dir'])
         self._s, self._weights, self._limits = s, weights, limits
@@ -172,7 +115,7 @@ class TunerNode(Node):
             ok, reason = runner.set_gains(best)
             if not ok:
                 raise TunerError(f'{runner.ns}/controller refused the best gains {best}: {reason}')
-        final = _plain(self.runners[0].get_params(names))
+        final = plain_params(self.runners[0].get_params(names))
         config = ControllerConfig.from_params(final)
         write_params_yaml(out / 'controller.yaml', config,
                           f'tuned online by ca_tuner tuner: cost {result.fun!r} ({s["cost"]})\n'
@@ -202,40 +145,21 @@ class TunerNode(Node):
             self.get_logger().warn(f'gen {g} cand {i}: controller refused {x}: {reason}')
             return EpisodeRecord(g, i, x, refused_cost(weights), False, True,
                                  f'refused: {reason}', None, runner.ns, time.monotonic() - t0)
-        why = ''
-        for attempt in range(1 + s['max_retries']):
-            if why:
-                self.get_logger().warn(f'gen {g} cand {i} on {runner.ns or "/"}: {why}; '
-                                       f'running it again ({attempt}/{s["max_retries"]})')
-                shutil.rmtree(bag, ignore_errors=True)
-            runner.confirm_setpoint(s['start_m'])
-            # back to the start with the candidate's own gains, so that the reset below is a
-            # small jump and the controller's filters start nearly at rest
-            runner.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
-            if self._has_reset[worker]:
-                # deterministic: a reset-flagged start, setpoints scheduled on the state stamps,
-                # the bag cut to the episode's stamps (the same gains give the same bag)
-                res = runner.run_reset_step(
-                    s['start_m'], s['step_m'], s['hold_s'], s['episode_s'], bag,
-                    storage=s['storage'], limits=self._limits,
-                    wall_timeout_s=s['episode_timeout_s'])
-            else:
-                runner.reset_axis()
-                res = runner.run_episode(
-                    step_profile(s['start_m'], s['step_m'], s['hold_s']),
-                    s['hold_s'] + s['episode_s'], bag, storage=s['storage'],
-                    step_size_m=s['step_m'], limits=self._limits,
-                    wall_timeout_s=s['episode_timeout_s'],
-                    setpoint_timeout_s=s['setpoint_timeout_s'], after_change_s=s['episode_s'])
+
+        def rerun(why: str, attempt: int) -> None:
+            self.get_logger().warn(f'gen {g} cand {i} on {runner.ns or "/"}: {why}; '
+                                   f'running it again ({attempt}/{s["max_retries"]})')
+            shutil.rmtree(bag, ignore_errors=True)
+
+        def attempt() -> EpisodeRecord | Invalid:
+            res = self._run_step(worker, bag)
             if not res.valid:
-                why = res.message
-                continue
+                return Invalid(res.message)
             try:
                 trace = read_trace(bag)
-                gap = float(np.max(np.diff(trace.t_s)))
-                if gap > s['max_gap_s']:
-                    why = f'invalid: {gap:.4f} s without states (the runner lost them)'
-                    continue
+                why = state_gap_reason(trace.t_s, s['max_gap_s'])
+                if why is not None:
+                    return Invalid(why)
                 score = trace_cost(trace, weights, completed=res.completed,
                                    end_stop_m=s['end_stop_m'])
             except TunerError as err:  # e.g. aborted right at the step: nothing to score
@@ -245,30 +169,33 @@ class TunerNode(Node):
             return EpisodeRecord.scored(g, i, x, score, completed=res.completed,
                                         message=res.message, bag=bag, namespace=runner.ns,
                                         wall_s=time.monotonic() - t0)
-        raise TunerError(f'{runner.ns or "/"}: {1 + s["max_retries"]} invalid episodes in a '
-                         f'row, last: {why}')
+        return retry_invalid(attempt, s['max_retries'], where=runner.ns or '/', on_retry=rerun)
+
+    def _run_step(self, worker: int, bag: Path) -> EpisodeResult:
+        """One step episode on axis ``worker`` into ``bag``, from rest at ``start_m``."""
+        s, runner = self._s, self.runners[worker]
+        runner.confirm_setpoint(s['start_m'])
+        # back to the start with the candidate's own gains, so that the reset below is a
+        # small jump and the controller's filters start nearly at rest
+        runner.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
+        if self._has_reset[worker]:
+            # deterministic: a reset-flagged start, setpoints scheduled on the state stamps,
+            # the bag cut to the episode's stamps (the same gains give the same bag)
+            return runner.run_reset_step(
+                s['start_m'], s['step_m'], s['hold_s'], s['episode_s'], bag,
+                storage=s['storage'], limits=self._limits, wall_timeout_s=s['episode_timeout_s'])
+        runner.reset_axis()
+        return runner.run_episode(
+            step_profile(s['start_m'], s['step_m'], s['hold_s']), s['hold_s'] + s['episode_s'],
+            bag, storage=s['storage'], step_size_m=s['step_m'], limits=self._limits,
+            wall_timeout_s=s['episode_timeout_s'], setpoint_timeout_s=s['setpoint_timeout_s'],
+            after_change_s=s['episode_s'])
 
     def close(self) -> None:
         """Stop the episode runners."""
         for runner in self.runners:
             runner.close()
         self.runners = []
-
-
-def _plain(params: dict[str, Any]) -> dict[str, Any]:
-    """Parameter values with arrays (rclpy gives ``array.array``) as lists."""
-    return {k: list(v) if isinstance(v, (array.array, tuple)) else v for k, v in params.items()}
-
-
-def candidate_values(names: tuple[str, ...], params: dict[str, Any]) -> list[float]:
-    """Current values of the decision variables ``names`` from controller ``params``."""
-    out = []
-    for name in names:
-        field_name, index = resolve_variable(name)
-        value = params[field_name]
-        out.append(float(value[0 if index is None else index]
-                         if isinstance(value, (list, tuple)) else value))
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Union
+from typing import Literal, Union, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -321,7 +321,7 @@ def simulate_closed_loop(
         raise TunerError(*err.args) from err
     x = _initial_states(batch, initial_position, x0)
     x_init = x[:, X].copy()
-    t = np.arange(n_per + 1) * dt_s
+    t = cast(Array, np.arange(n_per + 1) * dt_s)  # int64 * float: float64
     t_list = t.tolist()
     fd_t = (np.zeros(n_per + 1) if disturbance is None else disturbance.force_at(t)).tolist()
     fd = np.zeros(b)
@@ -372,7 +372,7 @@ def simulate_closed_loop(
         extra = [np.ascontiguousarray(rec_x[:, :, i]) for i in (V, P1, P2, XV)]
         del rec_x
     assert rec_y is not None
-    hit = (np.abs(rec_y) >= batch.x_stop).any(axis=0)
+    hit = cast(NDArray[np.bool_], (np.abs(rec_y) >= batch.x_stop).any(axis=0))  # (B,)
     return ClosedLoopResult(
         t_s=t, setpoint_m=rec_r, position_m=rec_y,
         measured_m=rec_y if rec_ym is None else rec_ym,
@@ -431,7 +431,7 @@ def simulate_scalar(
     gen = None
     if sensor is not None:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    t = np.arange(n_per + 1) * dt_s
+    t = cast(Array, np.arange(n_per + 1) * dt_s)  # int64 * float: float64
     state = stepper.state
     x_init = float(state[X])
     off = profile.offset(t)

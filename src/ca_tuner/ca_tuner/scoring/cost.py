@@ -46,14 +46,14 @@ import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal, Union
+from typing import Any, Literal, Union, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace
-from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
+from ca_tuner.scoring.closed_loop import ClosedLoopResult, Engine, simulate_closed_loop
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.metrics import step_metrics
@@ -180,9 +180,11 @@ def aggregate(costs: ArrayLike, mode: Mode) -> NDArray[np.float64]:
         msg = f'costs must have shape (C, P), got {c.shape!r}'
         raise TunerError(msg)
     if mode == 'worst':
-        return c.max(axis=1)
+        worst: NDArray[np.float64] = c.max(axis=1)
+        return worst
     if mode == 'mean':
-        return c.mean(axis=1)
+        mean: NDArray[np.float64] = c.mean(axis=1)
+        return mean
     if mode == 'nominal':
         if c.shape[1] != 1:
             msg = f"mode 'nominal' takes one plant, got {c.shape[1]}"
@@ -312,7 +314,7 @@ class BatchCost:
     mode: Mode
     weights: CostWeights
     dt_s: float = 1.0e-3
-    engine: str = 'auto'
+    engine: Engine = 'auto'
     nfev: int = 0
     sim_wall_s: float = 0.0
     metrics_wall_s: float = 0.0
@@ -372,7 +374,8 @@ class BatchCost:
         metrics: list[list[StepMetrics | None]] = [[None] * p for _ in range(k)]
         result = None
         if valid:
-            cfgs = [configs[i] for i in valid for _ in range(p)]
+            # valid: the indices of the configs that are not None
+            cfgs = cast(list[ControllerConfig], [configs[i] for i in valid for _ in range(p)])
             t0 = time.perf_counter()
             result = simulate_closed_loop(cfgs, self._params(len(valid)), self.profile,
                                           self.t_end_s, self.dt_s, engine=self.engine,
@@ -420,7 +423,7 @@ def make_cost(
     mode: Mode = 'nominal',
     weights: CostWeights | None = None,
     dt_s: float = 1.0e-3,
-    engine: str = 'auto',
+    engine: Engine = 'auto',
 ) -> BatchCost:
     """Batched cost of controller candidates over one or several plants.
 

@@ -123,6 +123,8 @@ class BatchController:
     (2,)
     """
 
+    _configs: tuple[ControllerConfig, ...]
+
     def __init__(self, configs: ControllerConfig | Sequence[ControllerConfig],
                  n: int | None = None, engine: str = 'auto') -> None:
         if isinstance(configs, ControllerConfig):
@@ -231,7 +233,8 @@ class BatchController:
     def integral(self) -> np.ndarray:
         """PID integral states ``w`` [V], shape (B,) (0 where ``Ka Ki = 0``)."""
         if self._fast is not None:
-            return self._state[self._fast.STATE_INTEGRAL].copy()
+            integral: np.ndarray = self._state[self._fast.STATE_INTEGRAL].copy()
+            return integral
         return self._integral.copy()
 
     def step(self, t_s: npt.ArrayLike, r: npt.ArrayLike, y: npt.ArrayLike, p1: npt.ArrayLike,

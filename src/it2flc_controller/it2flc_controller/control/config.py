@@ -220,9 +220,9 @@ class ControllerConfig:
             if not isinstance(ctype, str) or ctype not in DEFAULT_GAINS:
                 msg = f'controller_type={ctype!r} is not one of {CONTROLLER_TYPES!r}'
                 raise FuzzyError(msg)
-            for k, v in DEFAULT_GAINS[ctype].items():
+            for k, gain in DEFAULT_GAINS[ctype].items():
                 if getattr(self, k) is None:
-                    object.__setattr__(self, k, v)
+                    object.__setattr__(self, k, gain)
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in CHOICES:

@@ -49,6 +49,7 @@ def control_surface(fls_or_config: IT2FLS | ControllerConfig, e_grid: npt.ArrayL
             x1 = np.clip(c.kp * ee, c.universe_min, c.universe_max)
             x2 = np.clip(c.kd * dd, c.universe_min, c.universe_max)
             u = c.ka * np.asarray(fls_from_config(c).output(x1, x2))
-        return np.clip(u, c.u_min, c.u_max)
+        surface: np.ndarray = np.clip(u, c.u_min, c.u_max)
+        return surface
     msg = f'fls_or_config={fls_or_config!r} is neither an IT2FLS nor a ControllerConfig'
     raise FuzzyError(msg)

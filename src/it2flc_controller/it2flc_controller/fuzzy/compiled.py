@@ -55,10 +55,11 @@ def level_table(p: CompiledFLS) -> tuple[float, ...]:
             + p.levels_upper_descending)
 
 
-def evaluate_levels(tables: Sequence[Sequence[float]], member: int,
-                    orders_lower: Sequence[Sequence[int]], orders_upper: Sequence[Sequence[int]],
-                    x1: float, x2: float, f_lower: MutableSequence[float],
-                    f_upper: MutableSequence[float]) -> tuple[float, float]:
+def evaluate_levels(tables: Sequence[Sequence[float]] | np.ndarray, member: int,
+                    orders_lower: Sequence[Sequence[int]] | np.ndarray,
+                    orders_upper: Sequence[Sequence[int]] | np.ndarray,
+                    x1: float, x2: float, f_lower: MutableSequence[float] | np.ndarray,
+                    f_upper: MutableSequence[float] | np.ndarray) -> tuple[float, float]:
     """``(z_l, z_r)`` of one system at ``(x1, x2)`` [-] (eqs 14-18, exact), scalar float math.
 
     Parameters

@@ -45,6 +45,8 @@ sums, ``O(Q)`` per evaluation after sorting, no iteration), :func:`brute_force_r
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 import numpy.typing as npt
 
@@ -270,11 +272,13 @@ def _polish(fl: np.ndarray, fu: np.ndarray, y: np.ndarray, k: np.ndarray, left: 
 
 
 def _count_le(y: np.ndarray, v: np.ndarray, k_min: np.ndarray) -> np.ndarray:
-    return np.maximum((y <= v[..., None]).sum(axis=-1), k_min)
+    count: np.ndarray = np.maximum((y <= v[..., None]).sum(axis=-1), k_min)
+    return count
 
 
 def _count_lt(y: np.ndarray, v: np.ndarray, k_max: np.ndarray) -> np.ndarray:
-    return np.minimum((y < v[..., None]).sum(axis=-1), k_max)
+    count: np.ndarray = np.minimum((y < v[..., None]).sum(axis=-1), k_max)
+    return count
 
 
 def km_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.ArrayLike,
@@ -304,7 +308,7 @@ def km_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.Array
     fl_l, fu_l, y_l, fl_r, fu_r, y_r = _prepare(f_lower, f_upper, z_lower, z_upper)
     q = fl_l.shape[-1]
     n_iter = q + 2 if max_iter is None else int(max_iter)
-    alive = (fu_l > 0.0).any(axis=-1)
+    alive = cast(np.ndarray, (fu_l > 0.0).any(axis=-1))  # numpy types it bool | ndarray
     # Dead evaluations: use all-upper weights of 1 to keep arithmetic finite; masked later.
     fu_l = np.where(alive[..., None], fu_l, 1.0)
     fu_r = np.where(alive[..., None], fu_r, 1.0)
@@ -346,7 +350,7 @@ def ekm_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.Arra
     fl_l, fu_l, y_l, fl_r, fu_r, y_r = _prepare(f_lower, f_upper, z_lower, z_upper)
     q = fl_l.shape[-1]
     n_iter = q + 2 if max_iter is None else int(max_iter)
-    alive = (fu_l > 0.0).any(axis=-1)
+    alive = cast(np.ndarray, (fu_l > 0.0).any(axis=-1))  # numpy types it bool | ndarray
     fu_l = np.where(alive[..., None], fu_l, 1.0)
     fu_r = np.where(alive[..., None], fu_r, 1.0)
     pos = np.arange(q)

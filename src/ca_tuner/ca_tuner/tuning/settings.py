@@ -1,0 +1,172 @@
+"""Settings of the online ``tuner`` and its retry of invalid episodes (no ``rclpy``).
+
+:data:`PARAMS` names the tuner node's parameters with default and description (units in the
+text); :func:`check_settings` validates their values (a :class:`~ca_tuner.errors.TunerError`
+naming the bad one) and builds the search space; :func:`retry_invalid` runs an episode again
+while it reports itself invalid (:class:`Invalid`), at most ``max_retries`` times.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple, TypeVar
+
+from ca_tuner.bags.io import STORAGES
+from ca_tuner.errors import TunerError
+from ca_tuner.scoring.cost import resolve_variable
+from ca_tuner.tuning.episode_monitor import SafetyLimits
+from ca_tuner.tuning.offline import offline_space
+from ca_tuner.tuning.online import COSTS
+
+T = TypeVar('T')
+
+
+class _DoubleArray:
+    """Marker of a parameter that is an array of doubles, empty by default."""
+
+    def __repr__(self) -> str:
+        return 'DOUBLE_ARRAY'
+
+
+#: default of a double-array parameter (empty; the node declares it by type)
+DOUBLE_ARRAY = _DoubleArray()
+
+#: name -> (default, description with unit)
+PARAMS: dict[str, tuple[Any, str]] = {
+    'namespaces': ([''], "axes used in parallel, each with plant_sim + controller ('' = root)"),
+    'output_dir': ('out/tuner', 'run folder: bags, checkpoint, controller.yaml, summary.json'),
+    'population': (20, 'CA population size p [-] (Table 3: 20)'),
+    'iterations': (50, 'CA generations after the initial population [-] (Table 3: 50)'),
+    'alpha': (0.3, 'CA step scale relative to the normative interval [-] (Table 3: 0.3)'),
+    'beta': (0.5, 'CA probability of situational influence per variable [-] (Table 3: 0.5)'),
+    'acceptance': (0.35, 'CA accepted fraction of the population [-] (Table 3: 0.35)'),
+    'seed': (0, 'CA random seed [-]'),
+    'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1])'),
+    'lower_bounds': (DOUBLE_ARRAY, 'lower bounds per variable, unit of each parameter '
+                                   '(empty: defaults)'),
+    'upper_bounds': (DOUBLE_ARRAY, 'upper bounds per variable, unit of each parameter '
+                                   '(empty: defaults)'),
+    'include_current': (True, "the controllers' current values are candidate 0 of generation 0"),
+    'start_m': (0.0, 'position held before the step (the plant reset position) [m]'),
+    'step_m': (0.1, 'step size [m]'),
+    'hold_s': (0.2, 'hold before the step, not scored [s, state time]'),
+    'episode_s': (1.0, 'recorded and scored time after the step [s, state time]'),
+    'storage': ('mcap', "bag storage: 'mcap' or 'sqlite3'"),
+    'cost': ('ise', "'ise' (paper eq 20) or 'penalized' (tune_offline's default weights)"),
+    'failure_cost': (1.0e3, 'cost of a failed episode, x1..x2 graded [m^2 s]'),
+    'end_stop_m': (0.25, 'end stops at +-end_stop_m; reaching one fails the episode [m]'),
+    'max_error_m': (0.05, 'safety: abort if |r - y| exceeds |step_m| + this [m]'),
+    'min_pressure_pa': (0.9e5, 'safety: abort below this chamber pressure [Pa abs]'),
+    'max_pressure_pa': (8.0e5, 'safety: abort above this chamber pressure [Pa abs]'),
+    'max_saturated_s': (0.5, 'safety: abort after this long saturated without a break [s]'),
+    'episode_timeout_s': (60.0, 'abort an episode after this wall time [s]'),
+    'setpoint_timeout_s': (0.5, 'rerun an episode if the controller takes a setpoint change '
+                                'later than this [s, state time]'),
+    'settle_timeout_s': (2.0, 'before the reset, wait this long at most for the axis to rest '
+                              'at start_m [s, wall]'),
+    'max_gap_s': (0.02, 'rerun an episode whose recorded states have a longer gap [s]'),
+    'max_retries': (3, 'reruns of an invalid episode before the tuner gives up [-]'),
+    'axis_timeout_s': (30.0, 'wait this long for each axis to come up [s, wall]'),
+}
+
+#: parameters that must be finite and positive
+POSITIVE = ('hold_s', 'episode_s', 'episode_timeout_s', 'axis_timeout_s', 'failure_cost',
+            'end_stop_m', 'max_error_m', 'max_saturated_s', 'setpoint_timeout_s',
+            'settle_timeout_s', 'max_gap_s')
+
+
+def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
+    """The tuner's settings from the parameter ``values`` (every name of :data:`PARAMS`; an
+    empty array as ``[]``), checked.
+
+    Namespaces are normalized to ``'/name'`` (``''`` for the root); key ``'space'`` is added:
+    the search space of ``variables`` with the bounds given, or the defaults of
+    :func:`~ca_tuner.tuning.offline.offline_space` when both bound arrays are empty.
+
+    Raises
+    ------
+    TunerError
+        Naming the bad value: repeated or no namespaces, unknown storage or cost, a
+        non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
+        ``iterations < 0``, ``population < 2``, bounds not one per variable.
+    """
+    s = {name: values[name] for name in PARAMS}
+    s['namespaces'] = ['/' + n.strip('/') if n.strip('/') else '' for n in s['namespaces']]
+    if not s['namespaces'] or len(set(s['namespaces'])) != len(s['namespaces']):
+        raise TunerError(f"namespaces must be distinct and not empty, got {s['namespaces']!r}")
+    if s['storage'] not in STORAGES or s['cost'] not in COSTS:
+        raise TunerError(f"storage {s['storage']!r} (one of {sorted(STORAGES)}) or cost "
+                         f"{s['cost']!r} (one of {sorted(COSTS)}) unknown")
+    for name in POSITIVE:
+        if not (math.isfinite(s[name]) and s[name] > 0.0):
+            raise TunerError(f'{name} = {s[name]!r} must be positive')
+    if s['max_retries'] < 0 or s['population'] < 2 or s['iterations'] < 0:
+        raise TunerError(f"max_retries {s['max_retries']!r} and iterations "
+                         f"{s['iterations']!r} must be >= 0, population "
+                         f"{s['population']!r} >= 2")
+    lo, hi, names = list(s['lower_bounds']), list(s['upper_bounds']), list(s['variables'])
+    if len(lo) != len(hi) or (lo and len(lo) != len(names)):
+        raise TunerError(f'lower_bounds {lo!r} and upper_bounds {hi!r} need one value per '
+                         f'variable {names!r} (or both empty for the defaults)')
+    s['space'] = offline_space(names, dict(zip(names, zip(lo, hi))) if lo else None)
+    return s
+
+
+def safety_limits(settings: Mapping[str, Any]) -> SafetyLimits:
+    """The episode safety limits of checked ``settings``."""
+    return SafetyLimits(settings['max_error_m'], settings['min_pressure_pa'],
+                        settings['max_pressure_pa'], settings['max_saturated_s'])
+
+
+def plain_params(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Parameter values with arrays (rclpy gives ``array.array``) as lists."""
+    return {k: list(v) if isinstance(v, (array.array, tuple)) else v for k, v in params.items()}
+
+
+def candidate_values(names: Sequence[str], params: Mapping[str, Any]) -> list[float]:
+    """Current values of the decision variables ``names`` from controller ``params``."""
+    out = []
+    for name in names:
+        field_name, index = resolve_variable(name)
+        value = params[field_name]
+        out.append(float(value[0 if index is None else index]
+                         if isinstance(value, (list, tuple)) else value))
+    return out
+
+
+class Invalid(NamedTuple):
+    """An episode that says nothing about the gains, and why (to be run again)."""
+
+    reason: str
+
+
+def retry_invalid(attempt: Callable[[], T | Invalid], max_retries: int, *, where: str,
+                  on_retry: Callable[[str, int], None] | None = None) -> T:
+    """Call ``attempt()`` until it returns something other than :class:`Invalid`, at most
+    ``1 + max_retries`` times; before each rerun ``on_retry(reason, rerun)`` (rerun counts
+    from 1), e.g. to log and delete the partial bag.
+
+    Raises
+    ------
+    TunerError
+        Every attempt was invalid: ``'<where>: <n> invalid episodes in a row, last: <reason>'``.
+
+    >>> results = iter([Invalid('late step'), 'scored'])
+    >>> retry_invalid(lambda: next(results), 3, where='/a')
+    'scored'
+    """
+    why = ''
+    for n in range(1 + max_retries):
+        if n and on_retry is not None:
+            on_retry(why, n)
+        out = attempt()
+        if not isinstance(out, Invalid):
+            return out
+        why = out.reason
+    raise TunerError(f'{where}: {1 + max_retries} invalid episodes in a row, last: {why}')
+
+
+__all__ = ['DOUBLE_ARRAY', 'PARAMS', 'POSITIVE', 'Invalid', 'candidate_values',
+           'check_settings', 'plain_params', 'retry_invalid', 'safety_limits']

@@ -1,0 +1,101 @@
+"""Tests of the online tuner's settings and its retry of invalid episodes (no ROS)."""
+
+from __future__ import annotations
+
+import array
+import doctest
+from typing import Any
+
+import pytest
+
+from ca_tuner.errors import TunerError
+from ca_tuner.tuning import settings
+from ca_tuner.tuning.episode_monitor import SafetyLimits
+from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, POSITIVE, Invalid, candidate_values,
+                                      check_settings, plain_params, retry_invalid,
+                                      safety_limits)
+
+
+def _defaults(**changes: Any) -> dict[str, Any]:
+    values = {name: [] if default is DOUBLE_ARRAY else default
+              for name, (default, _) in PARAMS.items()}
+    values.update(changes)
+    return values
+
+
+def test_doctests() -> None:
+    assert doctest.testmod(settings).failed == 0
+
+
+def test_defaults_are_valid() -> None:
+    s = check_settings(_defaults())
+    assert s['namespaces'] == ['']
+    assert s['space'].names == ('kp', 'kd', 'ka')
+    assert safety_limits(s) == SafetyLimits()
+
+
+def test_namespaces_normalized_and_distinct() -> None:
+    assert check_settings(_defaults(namespaces=['a/', '/b', '/']))['namespaces'] == \
+        ['/a', '/b', '']
+    for bad in ([], ['/a', 'a']):
+        with pytest.raises(TunerError, match='namespaces must be distinct and not empty'):
+            check_settings(_defaults(namespaces=bad))
+
+
+@pytest.mark.parametrize('change', [{'storage': 'rosbag'}, {'cost': 'itae'}])
+def test_unknown_storage_or_cost(change: dict[str, str]) -> None:
+    with pytest.raises(TunerError, match='unknown'):
+        check_settings(_defaults(**change))
+
+
+@pytest.mark.parametrize('name', POSITIVE)
+@pytest.mark.parametrize('value', [0.0, -1.0, float('nan'), float('inf')])
+def test_positive(name: str, value: float) -> None:
+    with pytest.raises(TunerError, match=f'{name} = .* must be positive'):
+        check_settings(_defaults(**{name: value}))
+
+
+@pytest.mark.parametrize('change', [{'max_retries': -1}, {'population': 1},
+                                    {'iterations': -1}])
+def test_counts(change: dict[str, int]) -> None:
+    with pytest.raises(TunerError, match='must be >= 0, population'):
+        check_settings(_defaults(**change))
+
+
+def test_bounds() -> None:
+    s = check_settings(_defaults(variables=['kp', 'kd'], lower_bounds=[1.0, 0.01],
+                                 upper_bounds=[10.0, 0.5]))
+    assert s['space'].bounds.tolist() == [[1.0, 10.0], [0.01, 0.5]]
+    for lo, hi in (([1.0], [10.0, 0.5]), ([1.0], [10.0])):
+        with pytest.raises(TunerError, match='need one value per variable'):
+            check_settings(_defaults(variables=['kp', 'kd'], lower_bounds=lo, upper_bounds=hi))
+
+
+def test_plain_params_and_candidate_values() -> None:
+    params = plain_params({'kp': 5.0, 'e_sigma_upper': array.array('d', [0.1, 0.2]),
+                           'pair': (1, 2)})
+    assert params == {'kp': 5.0, 'e_sigma_upper': [0.1, 0.2], 'pair': [1, 2]}
+    assert candidate_values(('kp', 'e_sigma_upper[1]'), params) == [5.0, 0.2]
+
+
+def test_retry_invalid_reruns_until_valid() -> None:
+    results = iter([Invalid('late step'), Invalid('gap'), 'scored'])
+    reruns: list[tuple[str, int]] = []
+    out = retry_invalid(lambda: next(results), 3, where='/a',
+                        on_retry=lambda why, n: reruns.append((why, n)))
+    assert out == 'scored'
+    assert reruns == [('late step', 1), ('gap', 2)]
+
+
+def test_retry_invalid_gives_up() -> None:
+    calls: list[int] = []
+
+    def attempt() -> Invalid:
+        calls.append(1)
+        return Invalid(f'invalid: try {len(calls)}')
+    with pytest.raises(TunerError,
+                       match=r'^/: 3 invalid episodes in a row, last: invalid: try 3$'):
+        retry_invalid(attempt, 2, where='/')
+    assert len(calls) == 3
+    with pytest.raises(TunerError, match='1 invalid episodes in a row'):
+        retry_invalid(lambda: Invalid('x'), 0, where='/b')
