@@ -31,7 +31,10 @@ def test_lockstep_without_commander_free_runs_flagged(spawn, probe) -> None:
                 label='plant')
     states: list[ActuatorState] = []
     probe.node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=1000))
-    probe.wait_until(lambda: len(states) > 10, 30.0, 'states')
+    # from the first state with the valve closed by the watchdog on (the first 20 ms of sim
+    # time precede it; on a loaded machine this node may see only part of them at first)
+    probe.wait_until(lambda: len(states) > 10 and any(
+        s.status & ActuatorState.STATUS_WATCHDOG for s in states), 30.0, 'states')
     n0, t0, wall0 = len(states), stamp_of(states[-1]), time.monotonic()
     time.sleep(1.0)
     later = states[n0:]
@@ -98,6 +101,12 @@ def test_paused_controller_makes_the_episode_invalid(spawn, tmp_path, kind) -> N
     runner = EpisodeRunner('', use_sim_time=True)
 
     def pause() -> None:
+        # from the episode's start: a reset-step episode starts when the reset is answered,
+        # which took over 0.3 s on a loaded machine (the pause then fell before the episode)
+        deadline = time.monotonic() + 30.0
+        while (kind == 'reset_step' and time.monotonic() < deadline
+               and (runner._step is None or runner._step.window is None)):
+            time.sleep(0.001)
         time.sleep(0.3)  # well inside the 1.5 s episode (paced at real time at most)
         os.kill(ctrl.pid, signal.SIGSTOP)
         time.sleep(0.6)
