@@ -95,12 +95,24 @@ class EpisodeRunner(Node):
         self._svc_thread.start()
 
     def _spin(self) -> None:
-        while self._spinning and rclpy.ok():
-            self._executor.spin_once(timeout_sec=0.05)
+        self._spin_loop(self._executor)
 
     def _spin_services(self) -> None:
+        self._spin_loop(self._svc_executor)
+
+    def _spin_loop(self, executor: Any) -> None:
+        """Spin ``executor`` in this thread until :meth:`close`. An exception out of
+        ``spin_once`` (rclpy raises InvalidHandle when an entity is destroyed while the
+        executor waits on it) is logged and the loop goes on: a thread that ended here left
+        the runner deaf (a service answer never arrived; seen as 'no answer within 20 s')."""
         while self._spinning and rclpy.ok():
-            self._svc_executor.spin_once(timeout_sec=0.05)
+            try:
+                executor.spin_once(timeout_sec=0.05)
+            except Exception as err:  # noqa: BLE001 - keep the runner alive, say why
+                if not (self._spinning and rclpy.ok()):
+                    return
+                self.get_logger().warn(f'episode runner: spin_once failed: {err!r}',
+                                       throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------------ plumbing
     def _wait(self, future: Any, timeout_s: float, what: str) -> Any:
