@@ -23,6 +23,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 
 from ca_tuner.bags.io import BagWriter
+from pneu_util.early import has_handlers
 
 #: signal -> process gone [s], the bound the suite promises. Before the programs ended with
 #: pneu_util.early.exit_now, the interpreter's teardown of numpy/numba/scipy after main had
@@ -179,17 +180,6 @@ def test_signal_ends_cleanly_while_messages_flow(spawn, probe, tmp_path, name) -
     assert n_int == 10 and n_term == 2
 
 
-def _handles(pid: int, sig: signal.Signals) -> bool:
-    """True once process ``pid`` catches ``sig`` (its SigCgt mask in /proc)."""
-    try:
-        status = Path(f'/proc/{pid}/status').read_text()
-    except FileNotFoundError:
-        return False
-    mask = int(next(line.split()[1] for line in status.splitlines()
-                    if line.startswith('SigCgt:')), 16)
-    return bool(mask >> (sig - 1) & 1)
-
-
 #: SIGINT this long [s] after the program has its first handlers (pneu_util.early): 0 lands
 #: inside the heavy imports, the longer ones in the node set-up or once it runs
 STARTUP_DELAYS_S = [0.0, 0.0, 0.1, 0.3, 0.6, 1.0, 2.0]
@@ -218,9 +208,9 @@ def test_signal_during_startup_ends_cleanly(spawn, tmp_path, name) -> None:
         pkg, exe, args = STARTUP_CASES[name](f'/su{i}', tmp_path)
         proc = spawn.start(pkg, exe, args, label=f'start{i}')
         deadline = time.monotonic() + 30.0
-        while not _handles(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:
+        while not has_handlers(proc.pid) and time.monotonic() < deadline:
             time.sleep(0.001)
-        assert _handles(proc.pid, signal.SIGTERM), f'{exe} never installed its handlers'
+        assert has_handlers(proc.pid), f'{exe} never installed its handlers'
         time.sleep(delay)
         os.kill(proc.pid, signal.SIGINT)
         try:

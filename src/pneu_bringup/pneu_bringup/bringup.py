@@ -25,6 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from pneu_util.early import has_handlers
+
 
 def executable(package: str, name: str) -> str:
     """Installed path of ``package``'s executable ``name`` (``lib/<package>/<name>``)."""
@@ -119,20 +121,6 @@ def die_with_parent() -> None:
 READY_WAIT_S = 3.0
 
 
-def catches_sigterm(pid: int) -> bool:
-    """True if process ``pid`` has a handler for SIGTERM (its ``SigCgt`` mask in ``/proc``):
-    Python alone does not, so a pneu-servo program has then installed its own
-    (:mod:`pneu_util.early`). True as well where ``/proc`` cannot tell (nothing to wait for)."""
-    try:
-        status = Path(f'/proc/{pid}/status').read_text()
-    except OSError:
-        return True
-    for line in status.splitlines():
-        if line.startswith('SigCgt:'):
-            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
-    return True
-
-
 class Supervisor:
     """Start processes, forward signals, stop all when one dies."""
 
@@ -165,7 +153,7 @@ class Supervisor:
         """
         deadline = time.monotonic() + READY_WAIT_S
         for _, p in self.procs:
-            while (p.poll() is None and not catches_sigterm(p.pid)
+            while (p.poll() is None and not has_handlers(p.pid)
                    and time.monotonic() < deadline):
                 time.sleep(0.005)
         for _, p in self.procs:

@@ -27,10 +27,11 @@ import importlib
 import os
 import signal
 import sys
+from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
-__all__ = ['exit_now', 'install', 'run_main', 'take_pending']
+__all__ = ['exit_now', 'has_handlers', 'install', 'run_main', 'take_pending']
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _pending: int | None = None
@@ -62,6 +63,20 @@ def install() -> None:
     """Install the recording handlers for SIGINT and SIGTERM."""
     for sig in SIGNALS:
         signal.signal(sig, _record)
+
+
+def has_handlers(pid: int) -> bool:
+    """True once process ``pid`` catches SIGTERM (its ``SigCgt`` mask in ``/proc``): Python
+    alone does not, so a pneu-servo program has then installed its handlers (:func:`install`).
+    True as well where ``/proc`` cannot tell (nothing to wait for)."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return True
+    for line in status.splitlines():
+        if line.startswith('SigCgt:'):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return True
 
 
 def take_pending() -> int | None:

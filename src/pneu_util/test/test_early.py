@@ -30,17 +30,11 @@ def _program(tmp: Path, import_s: float, body: str) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
-def _caught(pid: int, sig: int) -> bool:
-    status = Path(f'/proc/{pid}/status').read_text()
-    mask = int(next(ln.split()[1] for ln in status.splitlines() if ln.startswith('SigCgt:')), 16)
-    return bool(mask >> (sig - 1) & 1)
-
-
 def test_signal_during_the_imports_exits_zero_without_traceback(tmp_path: Path) -> None:
     """SIGINT while the program's module is still importing: exit 0, one line, no main."""
     proc = _program(tmp_path, 5.0, 'print("main ran")\nreturn 0\n')
     deadline = time.monotonic() + 30.0
-    while not _caught(proc.pid, signal.SIGTERM) and time.monotonic() < deadline:
+    while not early.has_handlers(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.001)
     os.kill(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=30.0)
