@@ -166,9 +166,10 @@ class GraphProbe:
     def call(self, client, request, timeout_s: float = 5.0):
         """Call a service and wait for the response."""
         assert client.wait_for_service(timeout_sec=timeout_s), f'{client.srv_name} not up'
-        future = client.call_async(request)
-        self.wait_until(future.done, timeout_s, f'response of {client.srv_name}')
-        return future.result()
+        from pneu_util.resend import call_until_answered  # an answer can be lost: resend
+
+        return call_until_answered(lambda: client.call_async(request), timeout_s,
+                                   f'response of {client.srv_name}', resend_s=2.0)
 
     def close(self) -> None:
         import rclpy

@@ -20,6 +20,7 @@ from typing import Any
 import rclpy
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from pneu_msgs.srv import Reset
+from pneu_util.resend import NoAnswer, call_until_answered
 from pneu_util.stamps import stamp_ns
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.experimental import EventsExecutor
@@ -34,6 +35,10 @@ from ca_tuner.errors import TunerError
 from ca_tuner.tuning.episode_monitor import (UNCOMMANDED, EpisodeMonitor, EpisodeResult, Profile,
                                              ProfileMonitor, SafetyLimits, StepWindowMonitor,
                                              Verdict, profile_function, step_profile)
+
+
+#: wall time [s] after which an unanswered service request is sent again
+RESEND_S = 3.0
 
 
 def _until(condition: Callable[[], bool], timeout_s: float, period_s: float) -> bool:
@@ -115,13 +120,14 @@ class EpisodeRunner(Node):
                                        throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------------ plumbing
-    def _wait(self, future: Any, timeout_s: float, what: str) -> Any:
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TunerError(f'{what}: no answer within {timeout_s} s')
-            time.sleep(0.002)
-        return future.result()
+    def _call(self, request: Callable[[], Any], timeout_s: float, what: str) -> Any:
+        """The answer to ``request()``, sent again while unanswered (an answer can be lost
+        on a busy machine; see :mod:`pneu_util.resend`)."""
+        try:
+            return call_until_answered(request, timeout_s, what, resend_s=RESEND_S,
+                                       on_resend=self.get_logger().warn)
+        except NoAnswer as err:
+            raise TunerError(str(err)) from None
 
     def wait_for_axis(self, timeout_s: float = 20.0) -> None:
         """Block until states arrive, the controller's parameter services and the setpoint
@@ -142,13 +148,14 @@ class EpisodeRunner(Node):
         Returns ``(successful, reason)``; a refusal is not an exception.
         """
         params = [Parameter(k, value=v) for k, v in values.items()]
-        result = self._wait(self._params.set_parameters_atomically(params), timeout_s,
+        result = self._call(lambda: self._params.set_parameters_atomically(params), timeout_s,
                             'set_parameters_atomically')
         return bool(result.result.successful), str(result.result.reason)
 
     def get_params(self, names: list[str], timeout_s: float = 20.0) -> dict[str, Any]:
         """Read controller parameters."""
-        result = self._wait(self._params.get_parameters(names), timeout_s, 'get_parameters')
+        result = self._call(lambda: self._params.get_parameters(names), timeout_s,
+                            'get_parameters')
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
                 for n, v in zip(names, result.values)}
 
@@ -159,7 +166,7 @@ class EpisodeRunner(Node):
     def reset_axis(self, settle_timeout_s: float = 5.0) -> str:
         """Reset the plant through ``plant_sim/reset`` if offered, else wait for rest."""
         if self._reset.wait_for_service(timeout_sec=2.0):
-            res = self._wait(self._reset.call_async(Reset.Request()), 20.0, 'plant reset')
+            res = self._call(lambda: self._reset.call_async(Reset.Request()), 20.0, 'plant reset')
             if not res.success:
                 raise TunerError(f'plant reset refused: {res.message}')
             return str(res.message)
@@ -338,7 +345,7 @@ class EpisodeRunner(Node):
         try:
             if not self._reset.wait_for_service(timeout_sec=2.0):
                 raise TunerError(f'{self.ns or "/"}: no plant_sim/reset service')
-            res = self._wait(self._reset.call_async(Reset.Request()), 20.0, 'plant reset')
+            res = self._call(lambda: self._reset.call_async(Reset.Request()), 20.0, 'plant reset')
             if not res.success:
                 raise TunerError(f'plant reset refused: {res.message!r}')
             t_r = stamp_ns(res.first_stamp)
