@@ -39,6 +39,8 @@ from ca_tuner.tuning.episode_monitor import (UNCOMMANDED, EpisodeMonitor, Episod
 
 #: wall time [s] after which an unanswered service request is sent again
 RESEND_S = 3.0
+#: wall time [s] an ended reset-step episode waits for the commands of its last states
+COMMAND_DRAIN_S = 2.0
 
 
 def _until(condition: Callable[[], bool], timeout_s: float, period_s: float) -> bool:
@@ -73,7 +75,7 @@ class EpisodeRunner(Node):
         # run_reset_step: the bag, the monitor of its window, messages before the window is known
         self._wbag: BagWriter | None = None
         self._step: StepWindowMonitor | None = None
-        self._prebuf: list[tuple[str, int, bytes]] = []
+        self._prebuf: list[tuple[str, int, Any]] = []
         self._sp_pub = self.create_publisher(PositionSetpoint, 'setpoint', QoSProfile(depth=10))
         # best effort (matches any publisher) with deep queues so that bursts are not lost
         deep = QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability)
@@ -89,6 +91,8 @@ class EpisodeRunner(Node):
                                           Parameter('use_sim_time', value=use_sim_time)])
         self._params = AsyncParameterClient(self._svc, f'{self.ns}/controller')
         self._reset = self._svc.create_client(Reset, f'{self.ns}/plant_sim/reset')
+        self._plant_params = AsyncParameterClient(self._svc, f'{self.ns}/plant_sim')
+        self._lockstep: bool | None = None
         self._svc_executor = EventsExecutor()
         self._svc_executor.add_node(self._svc)
         self._executor = EventsExecutor()
@@ -158,6 +162,18 @@ class EpisodeRunner(Node):
                             'get_parameters')
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
                 for n, v in zip(names, result.values)}
+
+    def plant_is_lockstep(self, timeout_s: float = 10.0) -> bool:
+        """Whether the axis is the sim in lockstep (its ``clock_mode`` parameter; read once).
+        False for an axis without the sim's parameters (a real driver)."""
+        if self._lockstep is None:
+            if not self._plant_params.wait_for_services(timeout_sec=2.0):
+                self._lockstep = False
+            else:
+                res = self._call(lambda: self._plant_params.get_parameters(['clock_mode']),
+                                 timeout_s, 'get_parameters of plant_sim')
+                self._lockstep = res.values[0].string_value == 'lockstep'
+        return self._lockstep
 
     def has_reset(self) -> bool:
         """Whether the axis offers the sim's ``plant_sim/reset`` service."""
@@ -233,7 +249,7 @@ class EpisodeRunner(Node):
             if self._wbag is not None and self._step is not None:
                 keep = self._step.keep(topic, msg, stamp)
                 if keep is None:  # reset not answered yet: keep until the window is known
-                    self._prebuf.append((topic, stamp, serialize_message(msg)))
+                    self._prebuf.append((topic, stamp, msg))
                 elif keep:
                     self._wbag.write_cdr(topic, serialize_message(msg), stamp)
 
@@ -337,7 +353,8 @@ class EpisodeRunner(Node):
         controller took the step at another instant (the setpoint came too late); the rules
         are :class:`~ca_tuner.tuning.episode_monitor.StepWindowMonitor`'s.
         """
-        monitor = StepWindowMonitor(start_m, step_m, hold_s, episode_s, limits)
+        monitor = StepWindowMonitor(start_m, step_m, hold_s, episode_s, limits,
+                                    commands_required=self.plant_is_lockstep())
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
         with self._lock:
             self._step, self._prebuf, self._wbag = monitor, [], bag
@@ -358,13 +375,16 @@ class EpisodeRunner(Node):
                     bag.write_cdr('setpoint', serialize_message(msg), t)
             with self._lock:
                 early = sorted(self._prebuf, key=lambda item: item[1])
-                lo, hi = monitor.open()
+                monitor.open()
                 self._prebuf = []
-                for topic, t, data in early:
-                    if lo <= t <= hi:
-                        bag.write_cdr(topic, data, t)
+                for topic, t, early_msg in early:  # judged like the messages after them
+                    if monitor.keep(topic, early_msg, t):
+                        bag.write_cdr(topic, serialize_message(early_msg), t)
             verdict = self._wait_episode(lambda: not monitor.seen_end, monitor, wall_timeout_s)
-            time.sleep(0.05)  # the command and diagnostics of the last state
+            # the commands and diagnostics of the last states (the commands are counted)
+            if monitor.commands_required:
+                _until(lambda: monitor.missing_commands == 0, COMMAND_DRAIN_S, 0.005)
+            time.sleep(0.05)
             message, completed, valid = monitor.final(verdict)
         finally:
             with self._lock:

@@ -12,7 +12,9 @@ integer ns), and asks them whether to stop:
   controller states' stamps (:class:`SaturationTimer`);
 * **invalid** (the episode says nothing about the gains and is rerun): a state carries
   ``STATUS_UNCOMMANDED``, the controller took a setpoint change too late or at another instant
-  than scheduled, or states are missing (sequence gaps, :func:`state_gap_reason`).
+  than scheduled, or states are missing (sequence gaps, :func:`state_gap_reason`), or, in a
+  reset-step episode on a lockstep sim, a state's valve command is missing from the recording
+  (:meth:`EpisodeMonitor.missing_reason`).
 
 :class:`ProfileMonitor` judges an episode that drives a setpoint profile as the states arrive
 (``EpisodeRunner.run_episode``); :class:`StepWindowMonitor` a deterministic reset-step episode
@@ -185,6 +187,10 @@ class EpisodeMonitor:
         #: gaps in the state sequence numbers
         self.gaps = 0
         self._last_seq: int | None = None
+        # stamps [ns] of judged states whose valve command was not seen yet, and of commands
+        # seen before their state (the two topics arrive in either order)
+        self._awaiting: set[int] = set()
+        self._early: set[int] = set()
 
     def set_abort(self, reason: str) -> None:
         """Abort for ``reason`` unless already aborted."""
@@ -200,6 +206,10 @@ class EpisodeMonitor:
         """Judge one state stamped ``stamp_ns`` [ns] against the setpoint ``reference_m``
         [m]: ``STATUS_UNCOMMANDED``, sequence gap, safety bands."""
         self.n_states += 1
+        if stamp_ns in self._early:
+            self._early.discard(stamp_ns)
+        else:
+            self._awaiting.add(stamp_ns)
         if state.status & STATUS_UNCOMMANDED:
             self.set_invalid(UNCOMMANDED.format(t=stamp_ns * 1e-9))
         seq = int(state.sequence)
@@ -210,6 +220,28 @@ class EpisodeMonitor:
                                        (state.pressure_1, state.pressure_2))
         if reason is not None:
             self.set_abort(reason)
+
+    def on_command(self, stamp_ns: int) -> None:
+        """A valve command stamped ``stamp_ns`` [ns] (the stamp of the state it answers)."""
+        if stamp_ns in self._awaiting:
+            self._awaiting.discard(stamp_ns)
+        else:
+            self._early.add(stamp_ns)
+
+    @property
+    def missing_commands(self) -> int:
+        """Judged states whose valve command has not been seen (yet)."""
+        return len(self._awaiting)
+
+    def missing_reason(self) -> str | None:
+        """Why the judged states' commands make the episode invalid: some were not seen (the
+        recorder lost them, so the recorded effort and the response disagree); None if all
+        were seen."""
+        if not self._awaiting:
+            return None
+        return (f'{len(self._awaiting)} of {self.n_states} state(s) without their valve command '
+                f'in the recording, the first at t = {min(self._awaiting) * 1e-9:.6f} s '
+                '(the recorder lost them)')
 
     def verdict(self) -> Verdict | None:
         """``(message, completed, valid)`` if the episode must stop now (invalid before
@@ -301,11 +333,15 @@ class StepWindowMonitor(EpisodeMonitor):
     :meth:`schedule` computes the instants from ``t_r`` (the reset's answer), :meth:`open`
     opens the window; until then :meth:`keep` returns None and the caller holds the message
     back. The saturation time is not judged here (the runner never did for this kind).
+    With ``commands_required`` (a lockstep sim, where every state is answered by a command)
+    a state in the window whose valve command was not recorded makes the episode invalid.
     """
 
     def __init__(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
-                 limits: SafetyLimits | None = None) -> None:
+                 limits: SafetyLimits | None = None, *, commands_required: bool = False
+                 ) -> None:
         super().__init__(limits, step_m)
+        self.commands_required = commands_required
         self.start_m = float(start_m)
         self.target_m = float(start_m + step_m)
         self.hold_s, self.episode_s = hold_s, episode_s
@@ -342,6 +378,8 @@ class StepWindowMonitor(EpisodeMonitor):
         if inside and topic == 'state':
             reference = self.target_m if stamp_ns >= self.step_ns else self.start_m
             self.check_state(msg, stamp_ns, reference)
+        elif inside and topic == 'valve_command':
+            self.on_command(stamp_ns)
         elif (inside and topic == 'controller_state' and self.taken_ns is None
               and msg.setpoint == self.target_m):
             self.taken_ns = stamp_ns
@@ -351,8 +389,8 @@ class StepWindowMonitor(EpisodeMonitor):
 
     def final(self, verdict: Verdict) -> Verdict:
         """The verdict of a finished episode: a completed one is invalid after all if a state
-        was uncommanded, the step was taken at another instant than scheduled, or states were
-        lost."""
+        was uncommanded, the step was taken at another instant than scheduled, states were
+        lost, or (``commands_required``) commands were lost."""
         message, completed, valid = verdict
         if completed and self.invalid:
             return f'invalid: {self.invalid}', completed, False
@@ -362,6 +400,9 @@ class StepWindowMonitor(EpisodeMonitor):
         if completed and self.gaps:
             return (f'invalid: {self.gaps} gap(s) in the state sequence (this node lost '
                     'states: pace the sim with lockstep_max_rtf)', completed, False)
+        missing = self.missing_reason() if self.commands_required else None
+        if completed and missing:
+            return f'invalid: {missing}', completed, False
         return message, completed, valid
 
 

@@ -175,14 +175,16 @@ def test_profile_monitor_runs_on_after_the_change() -> None:
 
 
 def _window_run(states: list[tuple[int, _State]], diags: list[tuple[int, float]],
-                t_r_ns: int = 5_000 * MS) -> StepWindowMonitor:
-    mon = StepWindowMonitor(0.0, 0.05, 0.1, 0.2)
+                t_r_ns: int = 5_000 * MS, commands: list[int] | None = None,
+                commands_required: bool = False) -> StepWindowMonitor:
+    mon = StepWindowMonitor(0.0, 0.05, 0.1, 0.2, commands_required=commands_required)
     assert mon.keep('state', _State(), t_r_ns) is None  # window unknown yet
     step_ns, end_ns = mon.schedule(t_r_ns)
     assert (step_ns, end_ns) == (t_r_ns + 100 * MS, t_r_ns + 300 * MS)
     assert mon.open() == (t_r_ns, end_ns)
     events = sorted([(t, 'state', s) for t, s in states]
-                    + [(t, 'controller_state', _Diag(r)) for t, r in diags],
+                    + [(t, 'controller_state', _Diag(r)) for t, r in diags]
+                    + [(t, 'valve_command', object()) for t in commands or []],
                     key=lambda e: (e[0], e[1] != 'state'))
     for t, topic, msg in events:
         mon.keep(topic, msg, t_r_ns + t * MS)
@@ -248,6 +250,40 @@ def test_window_invalid_when_uncommanded() -> None:
         '(STATUS_UNCOMMANDED: a lockstep timeout, or no controller answered)', False)
     # an aborted or timed-out episode keeps its own verdict
     assert mon.final(('aborted: x', False, True)) == ('aborted: x', False, True)
+
+
+def test_window_invalid_when_commands_were_lost_on_a_lockstep_sim() -> None:
+    states, diags = _clean_window()
+    every = list(range(301))
+    mon = _window_run(states, diags, commands=every, commands_required=True)
+    assert mon.missing_commands == 0
+    assert mon.final(('completed', True, True)) == ('completed', True, True)
+    # the recorder lost the commands after the first 8 ms of the step: a response without
+    # most of its effort must not be scored
+    kept = [k for k in every if k < 108]
+    mon = _window_run(states, diags, commands=kept, commands_required=True)
+    assert mon.missing_commands == 193
+    message, completed, valid = mon.final(('completed', True, True))
+    assert (completed, valid) == (True, False)
+    assert message == ('invalid: 193 of 301 state(s) without their valve command in the '
+                       'recording, the first at t = 5.108000 s (the recorder lost them)')
+    # without the requirement (a realtime sim may skip states) the loss is only counted
+    mon = _window_run(states, diags, commands=kept)
+    assert mon.missing_commands == 193
+    assert mon.final(('completed', True, True)) == ('completed', True, True)
+
+
+def test_commands_may_arrive_before_their_states() -> None:
+    mon = StepWindowMonitor(0.0, 0.05, 0.1, 0.2, commands_required=True)
+    mon.schedule(0)
+    mon.open()
+    for k in range(5):
+        mon.keep('valve_command', object(), k * MS)
+    for k in range(5):
+        mon.keep('state', _State(sequence=k), k * MS)
+    assert mon.missing_commands == 0 and mon.missing_reason() is None
+    mon.keep('state', _State(sequence=5), 5 * MS)
+    assert mon.missing_commands == 1
 
 
 def test_state_gap_reason() -> None:
