@@ -172,9 +172,19 @@ def test_controller_killed_valve_closes_and_restart_has_no_kick(spawn, probe) ->
     after = [s for s in states if stamp_of(s) > kill_ns]
     closed = [s for s in after if s.status & ActuatorState.STATUS_WATCHDOG]
     assert closed, 'the plant never reported the watchdog'
-    # valve closed at the first tick later than 20 ms after the last valid command, which came
-    # before the kill (1 ms ticks; 5 ms allowed for the timer jitter of a loaded 2-core machine)
-    assert stamp_of(closed[0]) - kill_ns <= 20_000_000 + 5_000_000
+    # the safety property, in the plant's own periods (each realtime tick advances the sim by
+    # one 1 ms period): after the last valid command the valve stays open for at most 20
+    # periods, then closes. The stamps are the wall time of the ticks: a plant starved of CPU
+    # ticks late, so a bound on the first closed stamp would time the machine, not the plant
+    # (it read 28-35 ms with both cores loaded); 5 periods are allowed for commands sent before
+    # the kill that the plant received after it
+    seqs = [s.sequence for s in after[:after.index(closed[0]) + 1]]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), 'states lost: periods unseen'
+    open_after = [s for s in after[:after.index(closed[0])]
+                  if not s.status & ActuatorState.STATUS_WATCHDOG]
+    assert len(open_after) <= 20 + 5, f'{len(open_after)} periods with the valve still open'
+    assert all(s.status & ActuatorState.STATUS_WATCHDOG
+               for s in after[after.index(closed[0]):]), 'the valve opened again'
     assert abs(after[-1].spool_position) < 1e-9  # spool back at centre
     node.create_subscription(ControllerState, 'controller_state', diags.append,
                              QoSProfile(depth=1000))
