@@ -328,9 +328,10 @@ def test_replay_bag_namespaced_both_keep_stamps(tmp_path: Path, spawn: Any, prob
     probe.wait_until(lambda: len(setpoints) >= len(SETPOINTS), 2.0, 'all setpoints')
     assert [m.position for _, m in setpoints.items] == [p for _, p in SETPOINTS]  # not /other
     assert [stamp_ns(m.header) for _, m in setpoints.items] == [ns for ns, _ in SETPOINTS]
-    arrivals = np.array([t for t, _ in setpoints.items])
-    expected = np.diff([ns for ns, _ in SETPOINTS]) * 1e-9 / 4.0
-    assert np.allclose(np.diff(arrivals), expected, atol=TOL_S), (np.diff(arrivals), expected)
+    # the rate parameter reached the replay (its start line names it: asserted below); the
+    # schedule a rate gives is checked on the publish stamps of
+    # test_replay_bag_setpoints_values_order_timing: with --keep-stamps only the arrival times
+    # would show it, and they include this process' delivery delay (0.1 s on a loaded machine)
     # best effort: a state may be lost, but what arrives is the recorded axis, in order
     got = [(stamp_ns(m.header), m.position) for _, m in states.items]
     assert len(got) >= 5, got
