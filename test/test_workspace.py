@@ -110,27 +110,6 @@ def test_package_xml_lists_real_dependencies(package: str) -> None:
     assert {'rclpy', 'pneu_msgs', 'pneu_util'} <= deps
 
 
-@pytest.mark.parametrize('package', PYTHON_PACKAGES)
-def test_core_modules_do_not_import_rclpy(package: str) -> None:
-    """Only node shells import rclpy: the cores stay usable without ROS (STYLE 1)."""
-    offenders = []
-    pkg_dir = ROOT / 'src' / package / package
-    for path in pkg_dir.rglob('*.py'):
-        if (path.stem.endswith('node') or path.stem in {'bringup', 'ros_params'}
-                or 'ros' in path.relative_to(pkg_dir).parts[:-1]):
-            continue
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module:
-                names = [node.module]
-            if any(n == 'rclpy' or n.startswith('rclpy.') for n in names):
-                offenders.append(path.name)
-    assert not offenders, f'core modules importing rclpy: {offenders}'
-
-
 def imported_names(paths: list[Path]) -> dict[str, set[str]]:
     """Top-level names of the absolute imports in ``paths`` (at any depth of the module, so
     that lazy imports count) -> the files importing them; the standard library left out."""

@@ -53,8 +53,9 @@ class PlanItem(NamedTuple):
     msg: Any
 
 
-def check_rate(rate: float) -> float:
-    """Return ``rate`` as a float if it is a finite factor > 0, else raise :class:`TunerError`."""
+def check_rate(rate: float | str) -> float:
+    """Return ``rate`` (a number, or its text on a command line) as a float if it is a finite
+    factor > 0, else raise :class:`TunerError`."""
     try:
         value = float(rate)
     except (TypeError, ValueError):
