@@ -68,3 +68,44 @@ def test_layers_ros_layer_exists() -> None:
         assert (ROOT / 'src' / rel).is_file(), rel
     for rel in ROS_LAYER_DIRS:
         assert (ROOT / 'src' / rel).is_dir(), rel
+
+
+def _lazy_init_tables(path: Path) -> tuple[dict[str, str], dict[str, str], set[str]] | None:
+    """``(_EXPORTS, the TYPE_CHECKING imports as name -> module, __all__)`` of a package
+    ``__init__`` that re-exports lazily, None for one that does not."""
+    tree = ast.parse(path.read_text(encoding='utf-8'))
+    exports: dict[str, str] | None = None
+    typed: dict[str, str] = {}
+    public: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name):
+            name = node.targets[0].id
+            if name == '_EXPORTS':
+                exports = ast.literal_eval(node.value)
+            elif name == '__all__':
+                public = set(ast.literal_eval(node.value))
+        elif (isinstance(node, ast.If) and isinstance(node.test, ast.Name)
+              and node.test.id == 'TYPE_CHECKING'):
+            for imp in node.body:
+                assert isinstance(imp, ast.ImportFrom) and imp.module, ast.dump(imp)
+                typed.update({a.asname or a.name: imp.module for a in imp.names})
+    return None if exports is None else (exports, typed, public)
+
+
+def test_lazy_reexports_agree() -> None:
+    """In every lazily re-exporting ``__init__``, ``_EXPORTS``, the ``TYPE_CHECKING`` imports
+    (what type checkers see) and ``__all__`` name the same things from the same modules."""
+    checked = 0
+    for init in sorted((ROOT / 'src').glob('*/*/**/__init__.py')):
+        tables = _lazy_init_tables(init)
+        if tables is None:
+            continue
+        exports, typed, public = tables
+        where = init.relative_to(ROOT).as_posix()
+        package = '.'.join(init.parent.relative_to(init.parents[len(
+            init.relative_to(ROOT / 'src').parts) - 2]).parts)
+        absolute = {n: (package + m if m.startswith('.') else m) for n, m in exports.items()}
+        assert absolute == typed, f'{where}: _EXPORTS and the TYPE_CHECKING imports differ'
+        assert set(exports) == public, f'{where}: _EXPORTS and __all__ differ'
+        checked += 1
+    assert checked >= 5, f'only {checked} lazily re-exporting package(s) found'
