@@ -69,6 +69,9 @@ Examples
 This module is longer than 400 lines: one class (the solver's steps, its argument checks and
 its checkpoint round trip) plus the 70-line description of steps A-I above; the belief space,
 checkpoint encoding and baselines are already in their own modules.
+
+Length: about 480 lines, 75 of them the steps A-I above; the solver is one class whose steps share
+its state (population, belief space, generator), so it is not split.
 """
 
 from __future__ import annotations

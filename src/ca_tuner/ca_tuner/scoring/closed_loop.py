@@ -43,6 +43,10 @@ tests check that both batched engines agree with it.
 
 This module is longer than 400 lines: one concept (the closed loop), two engines that the tests
 compare sample for sample, kept side by side so that they stay alike.
+
+Length: about 460 lines, 50 of them the description above; the batched and the scalar loop stay
+together because the scalar one is the reference the batched one is tested against, period by
+period.
 """
 
 from __future__ import annotations

@@ -37,6 +37,9 @@ batched closed-loop run (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loo
 
 This module is longer than 400 lines: one concept (the tuning cost, from trajectory metrics
 to the batched cost over a population and a set of plants), most of it docstrings with units.
+
+Length: about 480 lines, 45 of them the definition above; the per-trajectory cost, the aggregation
+over plants and the batched cost object are one definition of "the cost" and are read together.
 """
 
 from __future__ import annotations

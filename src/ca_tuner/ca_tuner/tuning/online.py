@@ -31,6 +31,9 @@ costs ``2 failure``: large, finite, graded.
 
 This module is longer than 400 lines: one concept (the online tuning run), its episode
 records and their log and checkpoint, which only this run writes and reads.
+
+Length: about 470 lines, 40 of them the description above; the episode record, its log and the
+tuning loop that writes them share one file format and are kept together.
 """
 
 from __future__ import annotations
