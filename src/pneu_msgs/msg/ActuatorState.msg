@@ -17,3 +17,4 @@ uint8 STATUS_COMMAND_REFUSED = 2 # last command was non-finite or out of range: 
 uint8 STATUS_END_STOP = 4        # piston at an end stop
 uint8 STATUS_RESET = 8           # first state after a reset (sim ~/reset, or a driver re-homing): consumers reset their filters
 uint8 STATUS_UNCOMMANDED = 16    # lockstep sim only: this state was reached without the command computed from the previous one (no commander connected yet, or none answered within lockstep_timeout_s): not deterministic, an episode containing it is invalid
+uint8 STATUS_COMMANDERS = 32     # more than one publisher on valve_command: every command refused, valve closed (0 V), until at most one is left for commander_quiet_s; an episode containing it is invalid

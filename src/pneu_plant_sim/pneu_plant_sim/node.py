@@ -58,6 +58,7 @@ class PlantSimNode(Node):
                                                  self._on_command, qos_profile_sensor_data)
         self.create_service(Reset, '~/reset', self._on_reset)
         self._msg = ActuatorState()
+        self._conflict_log = 0.0
         self._msg.header.frame_id = str(cfg.frame_id)
         self._clock_msg, self._next_clock_ns = ClockMsg(), 0
         if self._lockstep is not None:
@@ -99,11 +100,11 @@ class PlantSimNode(Node):
     @quiet_after_shutdown
     def _on_command(self, msg: ValveCommand) -> None:
         u_max = self._axis.config.params.u_max
-        if not self._axis.watchdog.offer(msg.voltage, self._clock_ns()):
+        stamp = stamp_ns(msg.header.stamp)
+        if not self._axis.watchdog.offer(msg.voltage, self._clock_ns(), stamp):
             self.get_logger().warn(f'refused valve command {msg.voltage!r} V (|u| must be <= '
                                    f'{u_max} V and finite): valve closed (0 V)',
                                    throttle_duration_sec=1.0)
-        stamp = stamp_ns(msg.header.stamp)
         if self._lockstep is not None:
             was_locked = self._lockstep.locked
             if self._lockstep.answers(stamp, self._axis.t_ns):
@@ -116,10 +117,26 @@ class PlantSimNode(Node):
             self._latency.command(stamp, self.get_clock().now().nanoseconds)
 
     def _advance(self) -> None:
-        self._axis.step(self._clock_ns())
+        self._axis.step(self._clock_ns(), self._cmd_sub.get_publisher_count())
         if self._axis.watchdog.just_tripped():
             self.get_logger().warn(f'no valid valve command for {self._axis.config.watchdog_s}'
                                    ' s: valve closed (0 V)', throttle_duration_sec=1.0)
+        guard = self._axis.commanders
+        if guard.blocked and guard.publishers > 1 and (guard.just_conflicted()
+                                                      or time.monotonic() >= self._conflict_log):
+            infos = self.get_publishers_info_by_topic(self._cmd_sub.topic_name)
+            names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+            # the graph query once a second at most; sooner while a new publisher's node is
+            # not discovered yet (its name reads _NODE_NAME_UNKNOWN_)
+            known = all(not i.node_name.startswith('_NODE_NAME_UNKNOWN') for i in infos)
+            self._conflict_log = time.monotonic() + (1.0 if known else 0.1)
+            self.get_logger().error(
+                f'{guard.publishers} publishers on {self._cmd_sub.topic_name} {names}: every '
+                'command refused, valve closed (0 V) until at most one is left for '
+                f'{self._axis.config.commander_quiet_s} s (conflict {guard.conflicts})')
+        elif self._axis.resumed:
+            self.get_logger().info('one commander again: commands taken; this state is flagged '
+                                   'STATUS_RESET so that the controller restarts its filters')
         self._publish()
 
     def _publish(self) -> None:
@@ -141,7 +158,8 @@ class PlantSimNode(Node):
                     | (ActuatorState.STATUS_COMMAND_REFUSED if s.refused else 0)
                     | (ActuatorState.STATUS_END_STOP if s.end_stop else 0)
                     | (ActuatorState.STATUS_RESET if s.reset else 0)
-                    | (ActuatorState.STATUS_UNCOMMANDED if s.uncommanded else 0))
+                    | (ActuatorState.STATUS_UNCOMMANDED if s.uncommanded else 0)
+                    | (ActuatorState.STATUS_COMMANDERS if s.commanders else 0))
         m.sequence = s.sequence
         self._state_pub.publish(m)
         self._latency.published(stamp_ns(stamp))

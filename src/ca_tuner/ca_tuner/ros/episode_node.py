@@ -258,7 +258,7 @@ class EpisodeRunner(Node):
         monitor = self._monitor
         if monitor is not None:
             monitor.on_controller_state(self._diag_setpoint, bool(msg.saturated),
-                                        stamp_ns(msg.header.stamp))
+                                        stamp_ns(msg.header.stamp), int(msg.safe_reason))
         self._record('controller_state', msg)
 
     def _on_state(self, msg: ActuatorState) -> None:

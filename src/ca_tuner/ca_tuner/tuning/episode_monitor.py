@@ -8,13 +8,15 @@ integer ns), and asks them whether to stop:
 * **abort** (the episode is scored as failed): the position left the band
   ``|r - y| <= |step| + max_error_m`` around the setpoint ``r``, a chamber pressure left
   ``[min_pressure_pa, max_pressure_pa]`` (one check, :meth:`SafetyLimits.violation`, for both
-  episode kinds), or the command stayed saturated longer than ``max_saturated_s``, timed by the
-  controller states' stamps (:class:`SaturationTimer`);
+  episode kinds), the command stayed saturated longer than ``max_saturated_s``, timed by the
+  controller states' stamps (:class:`SaturationTimer`), or the control law gave a non-finite
+  command;
 * **invalid** (the episode says nothing about the gains and is rerun): a state carries
-  ``STATUS_UNCOMMANDED``, the controller took a setpoint change too late or at another instant
-  than scheduled, or states are missing (sequence gaps, :func:`state_gap_reason`), or, in a
-  reset-step episode on a lockstep sim, a state's valve command is missing from the recording
-  (:meth:`EpisodeMonitor.missing_reason`).
+  ``STATUS_UNCOMMANDED`` or ``STATUS_COMMANDERS``, the controller commanded 0 V instead of its
+  control law (:meth:`EpisodeMonitor.check_controller`), it took a setpoint change too late or
+  at another instant than scheduled, states are missing (sequence gaps,
+  :func:`state_gap_reason`), or, in a reset-step episode on a lockstep sim, a state's valve
+  command is missing from the recording (:meth:`EpisodeMonitor.missing_reason`).
 
 :class:`ProfileMonitor` judges an episode that drives a setpoint profile as the states arrive
 (``EpisodeRunner.run_episode``); :class:`StepWindowMonitor` a deterministic reset-step episode
@@ -35,9 +37,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ca_tuner.scoring.profile import Profile as SetpointProfile
+from it2flc_controller.supervisor import SafeReason
 
 #: ``pneu_msgs/msg/ActuatorState.STATUS_UNCOMMANDED`` (the cores do not import ``pneu_msgs``)
 STATUS_UNCOMMANDED = 16
+#: ``pneu_msgs/msg/ActuatorState.STATUS_COMMANDERS``: more than one commander on the valve
+STATUS_COMMANDERS = 32
+#: why an episode with a ``STATUS_COMMANDERS`` state is invalid
+COMMANDERS = ('the valve refused every command at t = {t:.6f} s: more than one publisher on '
+              'valve_command (STATUS_COMMANDERS)')
 #: why an episode with a ``STATUS_UNCOMMANDED`` state is invalid
 UNCOMMANDED = ('the plant advanced without the command of its state at t = {t:.6f} s '
                '(STATUS_UNCOMMANDED: a lockstep timeout, or no controller answered)')
@@ -212,6 +220,8 @@ class EpisodeMonitor:
             self._awaiting.add(stamp_ns)
         if state.status & STATUS_UNCOMMANDED:
             self.set_invalid(UNCOMMANDED.format(t=stamp_ns * 1e-9))
+        if state.status & STATUS_COMMANDERS:
+            self.set_invalid(COMMANDERS.format(t=stamp_ns * 1e-9))
         seq = int(state.sequence)
         if self._last_seq is not None and seq != self._last_seq + 1:
             self.gaps += 1
@@ -242,6 +252,21 @@ class EpisodeMonitor:
         return (f'{len(self._awaiting)} of {self.n_states} state(s) without their valve command '
                 f'in the recording, the first at t = {min(self._awaiting) * 1e-9:.6f} s '
                 '(the recorder lost them)')
+
+    def check_controller(self, safe_reason: int, stamp_ns: int) -> None:
+        """Judge the ``safe_reason`` of a controller state stamped ``stamp_ns`` [ns]: a
+        command the control law did not compute (0 V for a stale or bad state, no setpoint,
+        shutdown) makes the episode invalid, it says nothing about the gains; a non-finite
+        output of the control law aborts it (the gains failed). The notes (filters reset on a
+        plant reset or a clock jump, command computed) are fine."""
+        reason = SafeReason(safe_reason)
+        if reason in (SafeReason.NONE, SafeReason.PLANT_RESET, SafeReason.CLOCK_JUMP):
+            return
+        text = f'the controller commanded 0 V at t = {stamp_ns * 1e-9:.6f} s ({reason.name})'
+        if reason == SafeReason.NONFINITE_OUTPUT:
+            self.set_abort(text)
+        else:
+            self.set_invalid(text)
 
     def verdict(self) -> Verdict | None:
         """``(message, completed, valid)`` if the episode must stop now (invalid before
@@ -308,9 +333,13 @@ class ProfileMonitor(EpisodeMonitor):
         self.check_state(state, stamp_ns, r)
         return publish
 
-    def on_controller_state(self, setpoint_m: float, saturated: bool, stamp_ns: int) -> None:
-        """A controller state stamped ``stamp_ns`` [ns]: when the change was taken, and the
-        saturation time."""
+    def on_controller_state(self, setpoint_m: float, saturated: bool, stamp_ns: int,
+                            safe_reason: int = 0) -> None:
+        """A controller state stamped ``stamp_ns`` [ns]: when the change was taken, the
+        saturation time, and whether its command came from the control law
+        (:meth:`check_controller`, once the episode has its first state)."""
+        if self.t0_ns is not None and stamp_ns >= self.t0_ns:
+            self.check_controller(safe_reason, stamp_ns)
         if self.taken_s is None and self.t0_ns is not None and setpoint_m == self.last_r:
             self.taken_s = (stamp_ns - self.t0_ns) * 1e-9
         if self.saturation.update(saturated, stamp_ns):
@@ -380,9 +409,10 @@ class StepWindowMonitor(EpisodeMonitor):
             self.check_state(msg, stamp_ns, reference)
         elif inside and topic == 'valve_command':
             self.on_command(stamp_ns)
-        elif (inside and topic == 'controller_state' and self.taken_ns is None
-              and msg.setpoint == self.target_m):
-            self.taken_ns = stamp_ns
+        elif inside and topic == 'controller_state':
+            self.check_controller(msg.safe_reason, stamp_ns)
+            if self.taken_ns is None and msg.setpoint == self.target_m:
+                self.taken_ns = stamp_ns
         if topic == 'state' and stamp_ns >= hi:
             self.seen_end = True
         return inside
@@ -406,6 +436,7 @@ class StepWindowMonitor(EpisodeMonitor):
         return message, completed, valid
 
 
-__all__ = ['STATUS_UNCOMMANDED', 'UNCOMMANDED', 'EpisodeMonitor', 'EpisodeResult', 'Profile',
+__all__ = ['COMMANDERS', 'STATUS_COMMANDERS', 'STATUS_UNCOMMANDED', 'UNCOMMANDED',
+           'EpisodeMonitor', 'EpisodeResult', 'Profile',
            'ProfileMonitor', 'SafetyLimits', 'SaturationTimer', 'StepWindowMonitor', 'State',
            'Verdict', 'profile_function', 'state_gap_reason', 'step_profile']

@@ -8,9 +8,11 @@ from dataclasses import dataclass
 import pytest
 
 from ca_tuner.tuning import episode_monitor
-from ca_tuner.tuning.episode_monitor import (STATUS_UNCOMMANDED, EpisodeMonitor, ProfileMonitor,
-                                             SafetyLimits, SaturationTimer, StepWindowMonitor,
-                                             Verdict, state_gap_reason, step_profile)
+from it2flc_controller.supervisor import SafeReason
+from ca_tuner.tuning.episode_monitor import (STATUS_COMMANDERS, STATUS_UNCOMMANDED,
+                                             EpisodeMonitor, ProfileMonitor, SafetyLimits,
+                                             SaturationTimer, StepWindowMonitor, Verdict,
+                                             state_gap_reason, step_profile)
 
 MS = 1_000_000  # [ns]
 
@@ -27,6 +29,7 @@ class _State:
 @dataclass
 class _Diag:
     setpoint: float
+    safe_reason: int = 0
 
 
 def test_doctests() -> None:
@@ -36,6 +39,16 @@ def test_doctests() -> None:
 def test_status_uncommanded_matches_pneu_msgs() -> None:
     msg = pytest.importorskip('pneu_msgs.msg')
     assert msg.ActuatorState.STATUS_UNCOMMANDED == STATUS_UNCOMMANDED
+    assert msg.ActuatorState.STATUS_COMMANDERS == STATUS_COMMANDERS
+
+
+def test_window_invalid_when_the_valve_had_two_commanders() -> None:
+    states, diags = _clean_window()
+    states[40][1].status = STATUS_COMMANDERS
+    mon = _window_run(states, diags)
+    assert _verdict(mon)[:2] == (
+        'invalid: the valve refused every command at t = 5.040000 s: more than one publisher '
+        'on valve_command (STATUS_COMMANDERS)', False)
 
 
 @pytest.mark.parametrize(('position', 'pressures', 'expected'), [
@@ -284,6 +297,31 @@ def test_commands_may_arrive_before_their_states() -> None:
     assert mon.missing_commands == 0 and mon.missing_reason() is None
     mon.keep('state', _State(sequence=5), 5 * MS)
     assert mon.missing_commands == 1
+
+
+@pytest.mark.parametrize(('reason', 'verdict'), [
+    (SafeReason.STALE_STATE, ('invalid: the controller commanded 0 V at t = 5.150000 s '
+                              '(STALE_STATE)', False, False)),
+    (SafeReason.NONFINITE_OUTPUT, ('aborted: the controller commanded 0 V at t = 5.150000 s '
+                                   '(NONFINITE_OUTPUT)', False, True)),
+    (SafeReason.PLANT_RESET, None),   # a note: the command was computed
+])
+def test_window_judges_the_controllers_safe_commands(reason: SafeReason, verdict: Verdict
+                                                      ) -> None:
+    states, diags = _clean_window()
+    mon = _window_run(states, diags[:150] + [(150, 0.05)])
+    mon.keep('controller_state', _Diag(0.05, int(reason)), mon.step_ns + 50 * MS)
+    assert mon.verdict() == verdict
+
+
+def test_profile_monitor_judges_the_controllers_safe_commands() -> None:
+    mon = ProfileMonitor(step_profile(0.0, 0.05, 0.1), 0.3, published_m=0.0)
+    mon.on_controller_state(0.0, False, 4 * MS, int(SafeReason.STALE_STATE))  # before: ignored
+    assert mon.verdict() is None
+    mon.on_state(_State(), 5 * MS, 0.0)
+    mon.on_controller_state(0.0, False, 5 * MS, int(SafeReason.NO_SETPOINT))
+    assert mon.verdict() == ('invalid: the controller commanded 0 V at t = 0.005000 s '
+                             '(NO_SETPOINT)', False, False)
 
 
 def test_state_gap_reason() -> None:

@@ -1,12 +1,13 @@
 """What the ``plant_sim`` node decides, free of ROS (no ``rclpy`` import): its parameters
-(:mod:`.config`), the simulated axis with its command watchdog (:mod:`.axis`,
-:mod:`.watchdog`), the lockstep clock (:mod:`.lockstep`) and the latency statistics
-(:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only translates messages, parameters
-and timers into calls of these classes; the rules are those of the driver contract in the
-package README.
+(:mod:`.config`), the simulated axis with its command watchdog and its one-commander rule
+(:mod:`.axis`, :mod:`.watchdog`, :mod:`.commanders`), the lockstep clock (:mod:`.lockstep`)
+and the latency statistics (:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only
+translates messages, parameters and timers into calls of these classes; the rules are those
+of the driver contract in the package README.
 """
 
 from .axis import Sample, SimAxis
+from .commanders import CommanderGuard
 from .config import CLOCK_MODES, NODE_PARAMS, SENSOR_FIELDS, SimConfig, parameter_table
 from .latency import LatencyReport, LatencyStats
 from .lockstep import FREE_RUN_BURST, LOCKSTEP_TICK_S, Lockstep, Tick
@@ -19,6 +20,7 @@ __all__ = [
     'NODE_PARAMS',
     'SENSOR_FIELDS',
     'CommandWatchdog',
+    'CommanderGuard',
     'LatencyReport',
     'LatencyStats',
     'Lockstep',

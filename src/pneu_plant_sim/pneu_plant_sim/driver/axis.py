@@ -14,6 +14,7 @@ import numpy as np
 
 from ..integrate import PlantStepper
 from ..model import X, initial_state
+from .commanders import CommanderGuard
 from .config import SimConfig
 from .watchdog import CommandWatchdog
 
@@ -35,6 +36,8 @@ class Sample:
     end_stop: bool
     reset: bool
     uncommanded: bool
+    #: more than one commander: every command refused, valve closed
+    commanders: bool = False
 
 
 class SimAxis:
@@ -52,10 +55,13 @@ class SimAxis:
         self.stepper.reset(initial_state(config.params, float(config.initial_position)))
         self.t_ns = 0
         self.watchdog = CommandWatchdog(round(config.watchdog_s * 1e9), config.params.u_max)
+        self.commanders = CommanderGuard(round(config.commander_quiet_s * 1e9))
         self._rng = np.random.default_rng(int(config.noise_seed))
         self._sequence = 0
         self._reset_pending = False
         self.uncommanded = False
+        #: the last step took commands again after a conflict
+        self.resumed = False
 
     def reconfigure(self, config: SimConfig) -> None:
         """Apply a new configuration from the next step, keeping the state and the time."""
@@ -64,10 +70,20 @@ class SimAxis:
         self.stepper = PlantStepper(config.params, dt=config.dt_s)
         self.stepper.reset(state)
         self.watchdog.configure(round(config.watchdog_s * 1e9), config.params.u_max)
+        self.commanders.configure(round(config.commander_quiet_s * 1e9))
 
-    def step(self, now_ns: int) -> None:
-        """Advance one period with the command in force at ``now_ns`` (the driver's clock)."""
+    def step(self, now_ns: int, publishers: int | None = None) -> None:
+        """Advance one period with the command in force at ``now_ns`` (the driver's clock);
+        ``publishers`` matched on ``valve_command`` (None: not known, the guard keeps its
+        state) decide whether any command is taken (:class:`~.commanders.CommanderGuard`)."""
         u = self.watchdog.command(now_ns)
+        if publishers is not None:
+            self.commanders.update(publishers, now_ns)
+            self.resumed = self.commanders.just_resumed()
+            if self.resumed:
+                self._reset_pending = True  # the remaining controller restarts its filters
+        if self.commanders.blocked:
+            u = 0.0
         fd = float(self.config.disturbance.force_at(self.t_ns * 1e-9))
         self.stepper.step(u, fd)
         self.t_ns += self.config.dt_ns
@@ -84,7 +100,8 @@ class SimAxis:
             sequence=self._sequence, watchdog=self.watchdog.tripped,
             refused=self.watchdog.refused,
             end_stop=bool(abs(s[X]) >= self.config.params.x_stop - 1e-12),
-            reset=self._reset_pending, uncommanded=self.uncommanded)
+            reset=self._reset_pending, uncommanded=self.uncommanded,
+            commanders=self.commanders.blocked)
         self._reset_pending = False
         self.uncommanded = False
         return out

@@ -29,6 +29,10 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
                            'commander is connected; past it the sim advances without it (a '
                            'fault: STATUS_UNCOMMANDED, counted, logged) [s]'),
     'watchdog_s': (0.02, (1e-4, 10.0), 'no valid command for this sim time closes the valve [s]'),
+    'commander_quiet_s': (0.5, (0.0, 60.0),
+                          'more than one publisher on valve_command refuses every command (0 V, '
+                          'STATUS_COMMANDERS); commands are taken again after this long with at '
+                          'most one [s]'),
     'initial_position': (0.0, (-0.25, 0.25), 'initial and reset position from mid-stroke [m]'),
     'disturbance_time_s': (0.0, (0.0, 1e6), 'disturbance step time, sim clock since start [s]'),
     'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
@@ -73,6 +77,7 @@ class SimConfig:
     clock_mode: str
     lockstep_timeout_s: float
     watchdog_s: float
+    commander_quiet_s: float
     initial_position: float
     noise_seed: int
     frame_id: str

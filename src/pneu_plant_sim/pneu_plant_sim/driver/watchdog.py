@@ -4,6 +4,10 @@
   (0 V) until the next valid command.
 * No valid command for ``timeout_ns`` of the driver's clock: the valve closes (0 V) until a
   valid command arrives; each such event is counted once.
+* A command is as fresh as the state it answers: its stamp is that state's stamp (the driver's
+  own clock, echoed back), so a command that arrives late (queued while the driver was
+  starved of CPU, delayed on the network) renews the watchdog only up to its stamp and cannot
+  reopen a valve the watchdog closed. A command without a stamp (0) counts from its arrival.
 
 Times are integer nanoseconds of the driver's clock (sim time in lockstep, the node's clock in
 real time).
@@ -51,8 +55,9 @@ class CommandWatchdog:
         self.timeout_ns = int(timeout_ns)
         self.u_max = float(u_max)
 
-    def offer(self, u: float, now_ns: int) -> bool:
-        """A command of ``u`` [V] arrived at ``now_ns``; False if it was refused."""
+    def offer(self, u: float, now_ns: int, stamp_ns: int = 0) -> bool:
+        """A command of ``u`` [V] stamped ``stamp_ns`` (the state it answers; 0: unknown)
+        arrived at ``now_ns``; False if it was refused."""
         if not math.isfinite(u) or abs(u) > self.u_max:
             self.refused_commands += 1
             self.refused = True
@@ -60,7 +65,8 @@ class CommandWatchdog:
             return False
         self.refused = False
         self._u = float(u)
-        self._last_valid_ns = int(now_ns)
+        fresh_ns = int(now_ns) if stamp_ns <= 0 else min(int(now_ns), int(stamp_ns))
+        self._last_valid_ns = max(self._last_valid_ns, fresh_ns)
         return True
 
     def command(self, now_ns: int) -> float:
