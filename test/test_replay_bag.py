@@ -2,7 +2,10 @@
 
 The schedule, clock and plan are checked as pure functions; the system tests write small bags
 into ``tmp_path``, run the installed ``replay_bag`` (domain isolated by ``conftest.py``) and
-receive what it publishes in the in-process ``probe`` node.
+receive what it publishes in the in-process ``probe`` node. Recorded valve commands are
+replayed only with ``publish_commands``: beside a live ``plant_sim`` a default replay of a bag
+full of commands publishes none and leaves the plant at rest, the same replay asked to publish
+them moves it.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from ca_tuner.bags.io import BagMessages, BagWriter, pneu_typestore, read_messages, stamp_ns
 from ca_tuner.errors import BagError, TunerError
-from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule
+from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule, replayed_items
 from ros_harness import executable  # test/ is on sys.path (conftest.py)
 
 STORE = pneu_typestore()
@@ -31,11 +34,11 @@ TOL_S = 0.03  # inter-arrival tolerance [s] (shared, noisy machine)
 
 
 # ------------------------------------------------------------------------------ bag makers
-def _header(ns: int) -> Any:
+def _header(ns: int, frame_id: str = 'axis') -> Any:
     t = STORE.types
     return t['std_msgs/msg/Header'](
         stamp=t['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9),
-        frame_id='axis')
+        frame_id=frame_id)
 
 
 def _setpoint(ns: int, position: float) -> Any:
@@ -43,9 +46,9 @@ def _setpoint(ns: int, position: float) -> Any:
         header=_header(ns), position=position, velocity=0.0)
 
 
-def _state(ns: int, position: float) -> Any:
+def _state(ns: int, position: float, frame_id: str = 'axis') -> Any:
     return STORE.types['pneu_msgs/msg/ActuatorState'](
-        header=_header(ns), position=position, velocity=0.0, pressure_1=3.7e5,
+        header=_header(ns, frame_id), position=position, velocity=0.0, pressure_1=3.7e5,
         pressure_2=3.7e5, spool_position=0.0, supply_pressure=6e5, disturbance_force=0.0,
         status=0, sequence=ns // MS)
 
@@ -80,12 +83,31 @@ def write_two_axes(path: Path) -> Path:
     return path
 
 
-def fake_bag(setpoint_ns: list[int], state_ns: list[int]) -> BagMessages:
-    """BagMessages with setpoints/states logged at the given times (values = index)."""
+def _command(ns: int, voltage: float) -> Any:
+    return STORE.types['pneu_msgs/msg/ValveCommand'](header=_header(ns), voltage=voltage)
+
+
+def write_commanded(path: Path, voltage: float = 3.0, end_ns: int = 600 * MS) -> Path:
+    """A recorded run: setpoints 0 then 0.1 m, a state and a valve command of ``voltage`` [V]
+    every 5 ms (inside the plant's 20 ms watchdog: replayed, they keep its valve open); the
+    states' frame_id is ``'recorded'``, unlike a live plant's."""
+    with BagWriter(path, typestore=STORE) as bag:
+        bag.write('setpoint', _setpoint(0, 0.0), 0)
+        bag.write('setpoint', _setpoint(100 * MS, 0.1), 100 * MS)
+        for ns in range(0, end_ns + 1, 5 * MS):
+            bag.write('state', _state(ns, 0.0, 'recorded'), ns)
+            bag.write('valve_command', _command(ns, voltage), ns)
+    return path
+
+
+def fake_bag(setpoint_ns: list[int], state_ns: list[int], command_ns: list[int] = []
+             ) -> BagMessages:
+    """BagMessages with setpoints/states/commands logged at the given times (values = index)."""
     topics: dict[str, list[tuple[int, Any]]] = {
         'setpoint': [(ns, _setpoint(ns, float(i))) for i, ns in enumerate(setpoint_ns)],
         'state': [(ns, _state(ns, float(i))) for i, ns in enumerate(state_ns)],
-        'valve_command': [], 'controller_state': []}
+        'valve_command': [(ns, _command(ns, float(i))) for i, ns in enumerate(command_ns)],
+        'controller_state': []}
     return BagMessages(path=Path('fake'), namespace='', topics=topics)
 
 
@@ -214,6 +236,27 @@ def test_replay_plan_no_messages_raises() -> None:
         replay_plan(fake_bag([0], [0]), 'command')
 
 
+def test_replay_plan_commands_only_when_asked() -> None:
+    """The recorded commands are never part of a topics choice; commands=True lists them,
+    after the state of the same time; replayed_items drops them unless publish_commands."""
+    bag = fake_bag([0], [0, 100], [0, 100])
+    for topics in ('setpoint', 'state', 'both'):
+        items, _ = replay_plan(bag, topics)
+        assert all(i.topic != 'valve_command' for i in items), topics
+    items, duration = replay_plan(bag, 'both', commands=True)
+    assert [(i.due_ns, i.topic) for i in items] == [
+        (0, 'setpoint'), (0, 'state'), (0, 'valve_command'), (100, 'state'),
+        (100, 'valve_command')]
+    assert duration == 100
+    assert [i.topic for i in replayed_items(items, False)] == ['setpoint', 'state', 'state']
+    assert replayed_items(items, True) == items
+    no_commands, _ = replay_plan(fake_bag([0], [0, 100]), commands=True)
+    assert replayed_items(no_commands, False) == no_commands
+    with pytest.raises(BagError, match=r'publish_commands is true but there are no messages '
+                                       r'on /axis1/valve_command'):
+        replayed_items(no_commands, True, where='/axis1')
+
+
 def test_replay_plan_of_written_bag(tmp_path: Path) -> None:
     """The plan of a bag written with BagWriter has the recorded profile at its log times."""
     items, duration = replay_plan(read_messages(write_profile(tmp_path / 'run')))
@@ -338,3 +381,91 @@ def test_replay_bag_namespaced_both_keep_stamps(tmp_path: Path, spawn: Any, prob
     assert got == sorted(got) and all(abs(pos - ns * 1e-9) < 1e-12 for ns, pos in got)
     assert len(stray) == 0
     assert 'rate 4,' in log and 'setpoint 4, state 9' in log, log
+
+
+
+def _live_plant_replay(tmp_path: Path, spawn: Any, probe: Any, args: list[str],
+                       ros_params: list[str] = (), asked: bool = False
+                       ) -> tuple[list[Any], list[float], str]:
+    """A real-time plant_sim alone on /axis (nobody commands it: valve closed, at rest), a
+    replay of a recorded run with +3 V valve commands into /axis (``args``, then ``-p``
+    ``ros_params`` after --ros-args); returns the valve commands seen on /axis/valve_command,
+    the live plant's positions [m] from just before the replay until about 0.3 s after it
+    (replayed states left out), and the replay's log. Unless ``asked``, no publisher of
+    /axis/valve_command may be seen."""
+    from pneu_msgs.msg import ActuatorState, ValveCommand
+    from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    bag = write_commanded(tmp_path / 'commanded')
+    spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-r', '__ns:=/axis'],
+                label='plant')
+    states = _subscribe(probe, ActuatorState, '/axis/state', qos_profile_sensor_data)
+    commands = _subscribe(probe, ValveCommand, '/axis/valve_command', QoSProfile(depth=1000))
+    probe.wait_until(lambda: len(states) >= 50, 30.0, 'plant states')
+    time.sleep(0.2)  # the plant starts at rest with the valve closed
+    n_before = len(states) - 1
+    params = [a for p in ros_params for a in ('-p', p)]
+    proc = spawn.start('ca_tuner', 'replay_bag', [
+        str(bag), *args, '--ros-args', '-r', '__ns:=/axis', *params], label='replay')
+    publishers: list[int] = []
+
+    def done() -> bool:
+        publishers.append(probe.node.count_publishers('/axis/valve_command'))
+        return proc.poll() is not None
+    probe.wait_until(done, 30.0, 'replay to exit')
+    log = spawn.log('replay')
+    assert proc.returncode == 0, log
+    n_after = len(states)
+    probe.wait_until(lambda: len(states) > n_after + 300, 10.0, 'states after the replay')
+    if not asked:
+        assert max(publishers) == 0, publishers  # no valve_command publisher, ever seen
+    positions = [m.position for _, m in states.items[n_before:]
+                 if m.header.frame_id != 'recorded']
+    return [m for _, m in commands.items], positions, log
+
+
+def _summary(log: str) -> str:
+    lines = [line for line in log.splitlines() if line.startswith('replay_bag: done: ')]
+    assert len(lines) == 1, log
+    return lines[0]
+
+
+@pytest.mark.parametrize('topics', ['setpoint', 'both'])
+def test_replay_beside_a_live_axis_publishes_no_command(tmp_path: Path, spawn: Any, probe: Any,
+                                                       topics: str) -> None:
+    """By default a replay of a bag full of valve commands into the namespace of a live
+    plant_sim has no valve_command publisher, sends no command and leaves the plant where it
+    rests; it says how many recorded commands it left out."""
+    commands, positions, log = _live_plant_replay(
+        tmp_path, spawn, probe, ['--topics', topics, '--wait-subscribers', '1'])
+    assert commands == []
+    assert max(positions) - min(positions) < 1e-6, (min(positions), max(positions))
+    assert 'not publishing the 121 recorded valve command(s)' in log, log
+    assert 'valve_command' not in _summary(log), log
+
+
+@pytest.mark.parametrize('how', ['option', 'parameter'])
+def test_replay_publishes_commands_when_asked(tmp_path: Path, spawn: Any, probe: Any, how: str
+                                              ) -> None:
+    """Asked (--publish-commands, or -p publish_commands:=true), the same replay publishes
+    the recorded commands and moves the live plant, which the default test above would see."""
+    option = ['--publish-commands'] if how == 'option' else []
+    params = ['publish_commands:=true'] if how == 'parameter' else []
+    commands, positions, log = _live_plant_replay(
+        tmp_path, spawn, probe, ['--wait-subscribers', '5', *option], params, asked=True)
+    assert len(commands) >= 100 and all(c.voltage == 3.0 for c in commands), len(commands)
+    assert max(positions) - min(positions) > 1e-3, (min(positions), max(positions))
+    assert ('publish_commands is true: publishing 121 recorded valve command(s) on '
+            '/axis/valve_command') in log, log
+    assert 'valve_command 121' in _summary(log), log
+
+
+def test_replay_publish_commands_without_commands_exit_1(tmp_path: Path) -> None:
+    """Asked for commands, a bag without any is one error line and exit code 1."""
+    bag = write_profile(tmp_path / 'run')
+    res = _run(str(bag), '--publish-commands', '--wait-subscribers', '0')
+    assert res.returncode == 1, res.stderr
+    errors = [line for line in res.stderr.splitlines() if 'error' in line.lower()]
+    assert errors == [f'replay_bag: error: {bag}: publish_commands is true but there are no '
+                      'messages on /valve_command to replay'], res.stderr
+    assert 'Traceback' not in res.stderr

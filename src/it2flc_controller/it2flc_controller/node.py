@@ -5,7 +5,10 @@ Subscribes ``state`` (pneu_msgs/ActuatorState, sensor QoS) and ``setpoint``
 stamped with that state's stamp, and ``controller_state`` (diagnostics). Every field of
 :class:`~it2flc_controller.control.config.ControllerConfig` is a ROS parameter of the same name;
 changes (also ``set_parameters_atomically``) are validated by the core and applied between two
-control steps, or refused with the core's reason and nothing changes.
+control steps, or refused with the core's reason and nothing changes. ``gains_locked`` (bool,
+default false, read-only: fixed at start) refuses every change of a config field with a reason
+that starts ``'gains locked'`` (:data:`~it2flc_controller.supervisor.LOCKED_PARAMS`); the node
+logs once at start that the gains are locked.
 
 Safety: a non-finite or absurd state, a state older than ``stale_timeout_s``, no setpoint yet,
 or a non-finite computed command give 0 V (the closed valve) with a throttled warning and a
@@ -32,7 +35,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from .control.config import CHOICES, PARAM_RANGES, ControllerConfig
 from .errors import FuzzyError
-from .supervisor import NODE_PARAMS, SAFE_REASON_TEXT, LoopSupervisor, SafeReason
+from .supervisor import LOCKED_PARAMS, NODE_PARAMS, SAFE_REASON_TEXT, LoopSupervisor, SafeReason
 
 __all__ = ['ControllerNode', 'main']
 
@@ -60,6 +63,9 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller', **kwargs)
+        locked = bool(self.declare_parameter('gains_locked', False, ParameterDescriptor(
+            description='refuse every change of a gain, fuzzy set or other controller config '
+                        'parameter (fixed at start)', read_only=True)).value)
         # the gains' defaults depend on the controller type (DEFAULT_GAINS): read it first
         ctype = self.declare_parameter('controller_type', ControllerConfig.controller_type,
                                        _descriptor('controller_type', '')).value
@@ -80,11 +86,16 @@ class ControllerNode(Node):
         self._warned: dict[int, float] = {}
         self._cmd = ValveCommand()
         self._diag = ControllerState()
-        self._loop = LoopSupervisor(config, limits, self.get_clock().now().nanoseconds)
+        self._loop = LoopSupervisor(config, limits, self.get_clock().now().nanoseconds,
+                                    gains_locked=locked)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(limits['stale_timeout_s'], self._on_stale_timer)
         self.get_logger().info(f'controller: {config.controller_type}, kp={config.kp} '
                                f'kd={config.kd} ka={config.ka} k_pf={config.k_pf}')
+        if locked:
+            self.get_logger().info(f'gains locked (gains_locked is true): every change of '
+                                   f'{len(LOCKED_PARAMS)} controller parameters (gains, fuzzy '
+                                   f'sets, levels, limits) is refused until restart')
 
     @property
     def fault_count(self) -> int:

@@ -23,13 +23,19 @@ Rules (README "Node"):
 * the core is fed the time since its last reset, so the same sequence of stamps gives
   bit-identical commands whatever the absolute time;
 * when no state came for ``stale_timeout_s``, the watchdog resets the filters once and asks
-  for a ``STALE_STATE`` stop every period until states return.
+  for a ``STALE_STATE`` stop every period until states return;
+* with ``gains_locked`` (fixed at start) every change that names a field of
+  :data:`LOCKED_PARAMS` (gains, fuzzy sets, levels, limits, the type: everything the tuner
+  may set) is refused as a whole, with a reason that starts ``'gains locked'``; the node-only
+  limits (:data:`NODE_PARAMS`) stay changeable.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterable
+from dataclasses import fields
 from enum import IntEnum
 from typing import Any, Mapping, NamedTuple
 
@@ -37,8 +43,8 @@ from .control.config import CHOICES, ControllerConfig
 from .control.controller import Controller, StepOutput
 from .errors import FuzzyError
 
-__all__ = ['NODE_PARAMS', 'SAFE_REASON_TEXT', 'LoopSupervisor', 'NodeParam', 'SafeReason',
-           'StateOutcome']
+__all__ = ['LOCKED_PARAMS', 'NODE_PARAMS', 'SAFE_REASON_TEXT', 'LoopSupervisor', 'NodeParam',
+           'SafeReason', 'StateOutcome', 'locked_reason']
 
 
 class SafeReason(IntEnum):
@@ -90,6 +96,28 @@ NODE_PARAMS: Mapping[str, NodeParam] = {
 }
 
 
+#: Parameters refused while the gains are locked: every
+#: :class:`~.control.config.ControllerConfig` field (``controller_type``, the gains, the fuzzy
+#: sets and levels, the filters and the command limits), i.e. everything the tuner may set.
+LOCKED_PARAMS: frozenset[str] = frozenset(f.name for f in fields(ControllerConfig))
+
+
+def locked_reason(names: Iterable[str]) -> str | None:
+    """Why a change of the parameters ``names`` is refused while the gains are locked, or None
+    if it names none of :data:`LOCKED_PARAMS` (node limits, ``use_sim_time``, ...).
+
+    >>> locked_reason(['stale_timeout_s']) is None
+    True
+    >>> locked_reason(['kp', 'stale_timeout_s'])
+    "gains locked: ['kp'] cannot change while gains_locked is true (read-only, set at start)"
+    """
+    hit = sorted(set(names) & LOCKED_PARAMS)
+    if not hit:
+        return None
+    return (f'gains locked: {hit} cannot change while gains_locked is true (read-only, set '
+            'at start)')
+
+
 class StateOutcome(NamedTuple):
     """What to do with one state (:meth:`LoopSupervisor.on_state`).
 
@@ -116,10 +144,14 @@ class LoopSupervisor:
         Values of :data:`NODE_PARAMS` (defaults for the missing ones) [SI units].
     now_ns : int
         The node clock at start [ns] (the watchdog counts from it).
+    gains_locked : bool
+        Refuse every change of a :data:`LOCKED_PARAMS` field (:meth:`set_parameters`); fixed
+        for the supervisor's life.
     """
 
     def __init__(self, config: ControllerConfig, limits: Mapping[str, float] | None = None,
-                 now_ns: int = 0) -> None:
+                 now_ns: int = 0, *, gains_locked: bool = False) -> None:
+        self._gains_locked = bool(gains_locked)
         self._config = config
         self._limits = {name: p.default for name, p in NODE_PARAMS.items()}
         self._limits.update({k: float(v) for k, v in (limits or {}).items()})
@@ -140,6 +172,11 @@ class LoopSupervisor:
         return self._config
 
     @property
+    def gains_locked(self) -> bool:
+        """Whether changes of :data:`LOCKED_PARAMS` are refused (fixed at construction)."""
+        return self._gains_locked
+
+    @property
     def limits(self) -> Mapping[str, float]:
         """The active :data:`NODE_PARAMS` values."""
         return dict(self._limits)
@@ -148,7 +185,12 @@ class LoopSupervisor:
     def set_parameters(self, changes: Mapping[str, Any]) -> str | None:
         """Validate ``changes`` (config fields and node parameters) as a whole and apply them;
         other names are ignored. Returns None on success, else the reason, and then changes
-        nothing."""
+        nothing. With :attr:`gains_locked`, a change naming any :data:`LOCKED_PARAMS` field is
+        refused (:func:`locked_reason`), even one that would keep its value."""
+        if self._gains_locked:
+            reason = locked_reason(changes)
+            if reason is not None:
+                return reason
         changes = dict(changes)
         node_changes = {k: changes.pop(k) for k in list(changes) if k in NODE_PARAMS}
         for name, value in changes.items():

@@ -6,7 +6,8 @@ import pytest
 
 from it2flc_controller import Controller, ControllerConfig
 from it2flc_controller.control.controller import StepOutput
-from it2flc_controller.supervisor import NODE_PARAMS, LoopSupervisor, SafeReason
+from it2flc_controller.supervisor import (LOCKED_PARAMS, NODE_PARAMS, LoopSupervisor, SafeReason,
+                                         locked_reason)
 
 P0 = 3.0e5
 MS = 1_000_000  # 1 ms [ns]
@@ -165,3 +166,61 @@ def test_supervisor_node_params_defaults():
     for name, p in NODE_PARAMS.items():
         assert p.min <= p.default <= p.max
         assert sup.limits[name] == p.default
+
+
+def _every_field_changed() -> dict:
+    """A valid change of every ControllerConfig field (each value differs from the default)."""
+    changed = ControllerConfig(
+        controller_type='t1', kp=7.0, kd=0.2, ka=9.0, ki=1.0, kt=50.0,
+        antiwindup_strategy='none', e_centers=(-0.9, 0.1, 0.9), e_sigma_lower=(0.3, 0.3, 0.3),
+        e_sigma_upper=(0.7, 0.7, 0.7), de_centers=(-0.8, 0.0, 0.8),
+        de_sigma_lower=(0.35, 0.35, 0.35), de_sigma_upper=(0.65, 0.65, 0.65),
+        levels_lower=(-1.1, -0.6, -0.1, 0.4, 0.9), levels_upper=(-0.9, -0.4, 0.1, 0.6, 1.1),
+        universe_min=-1.2, universe_max=1.2, tau_d=0.003, derivative_on='error', u_min=-9.0,
+        u_max=9.0, k_pf=0.01, tau_w=0.04, piston_area_m2=9.0e-4).to_params()
+    default = ControllerConfig().to_params()
+    assert set(changed) == set(default) and all(changed[k] != default[k] for k in changed)
+    return changed
+
+
+def test_supervisor_locked_params_are_every_config_field():
+    """The locked set is every ControllerConfig field (all the tuner may set), and no node
+    limit: those stay changeable."""
+    assert LOCKED_PARAMS == set(ControllerConfig().to_params())
+    assert not LOCKED_PARAMS & set(NODE_PARAMS)
+    assert locked_reason(['stale_timeout_s', 'use_sim_time']) is None
+    assert locked_reason(['stale_timeout_s', 'kd', 'e_sigma_upper']) == (
+        "gains locked: ['e_sigma_upper', 'kd'] cannot change while gains_locked is true "
+        '(read-only, set at start)')
+
+
+def test_supervisor_gains_locked_refuses_every_config_change():
+    """With gains_locked, a change of any single config field, or of all at once, is refused
+    with 'gains locked' and changes nothing, even a value equal to the current one; the same
+    changes apply to an unlocked supervisor; node limits still change; the commands stay
+    those of the untouched configuration."""
+    changed = _every_field_changed()
+    locked = LoopSupervisor(ControllerConfig(), now_ns=T0, gains_locked=True)
+    free = LoopSupervisor(ControllerConfig(), now_ns=T0)
+    assert locked.gains_locked and not free.gains_locked
+    for sup in (locked, free):
+        sup.on_setpoint(0.1, 0)
+        state(sup, T0, 0.0)
+    config = locked.config
+    for name, value in changed.items():
+        reason = locked.set_parameters({name: value})
+        assert reason is not None and reason.startswith('gains locked'), (name, reason)
+        assert repr(name) in reason
+    assert 'gains locked' in locked.set_parameters(changed)
+    assert 'gains locked' in locked.set_parameters({'kp': config.kp})  # same value: refused too
+    assert 'gains locked' in locked.set_parameters({'kp': 7.0, 'stale_timeout_s': 0.1})
+    assert locked.config is config and locked.limits['stale_timeout_s'] == 0.05
+    assert locked.set_parameters({'stale_timeout_s': 0.1, 'use_sim_time': True}) is None
+    assert locked.limits['stale_timeout_s'] == 0.1
+    assert free.set_parameters(changed) is None  # valid: refused above only for the lock
+    assert free.config == ControllerConfig.from_params(changed)
+    ref = Controller(ControllerConfig())
+    ref.step(0.0, 0.1, 0.0, P0, P0)
+    for k in range(1, 20):
+        y = 0.002 * k
+        assert state(locked, T0 + k * MS, y).output == ref.step(k * MS * 1e-9, 0.1, y, P0, P0)

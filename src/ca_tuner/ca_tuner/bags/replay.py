@@ -4,18 +4,24 @@ The ``replay_bag`` node (:mod:`ca_tuner.ros.replay_node`) publishes what :func:`
 each message when the :class:`ReplayClock` reaches its :attr:`PlanItem.due_ns` (record time).
 Replay time 0 is the log time ``origin + start_offset``; at a constant rate, a message logged
 at ``t`` is due at ``(t - origin - offset) / rate`` of wall time (:func:`replay_schedule`).
+
+Recorded valve commands (:data:`COMMAND_TOPIC`) drive whatever valve listens on the replay's
+namespace, a live ``plant_sim`` or a real driver: they are replayed only when asked
+(``publish_commands``), never as part of a ``topics`` choice (:func:`replayed_items`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
 from ca_tuner.bags.io import BagMessages
 from ca_tuner.errors import BagError, TunerError
+
+T = TypeVar('T', bound=tuple[Any, ...])
 
 #: ``--topics`` choices -> relative topic names replayed, in tie-breaking order
 TOPIC_CHOICES: dict[str, tuple[str, ...]] = {
@@ -23,6 +29,10 @@ TOPIC_CHOICES: dict[str, tuple[str, ...]] = {
     'state': ('state',),
     'both': ('setpoint', 'state'),
 }
+
+
+#: the recorded valve commands: replayed beside the ``topics`` choice only when asked
+COMMAND_TOPIC = 'valve_command'
 
 
 class Schedule(NamedTuple):
@@ -188,7 +198,8 @@ class ReplayClock:
 
 
 def replay_plan(
-    bag: BagMessages, topics: str = 'setpoint', *, start_offset_s: float = 0.0
+    bag: BagMessages, topics: str = 'setpoint', *, start_offset_s: float = 0.0,
+    commands: bool = False
 ) -> tuple[list[PlanItem], int]:
     """The messages of one replay pass of ``bag`` at rate 1, in publishing order.
 
@@ -196,7 +207,7 @@ def replay_plan(
     ones), so that a setpoint recorded 0.2 s into a run is replayed 0.2 s after the start; the
     pass ends at the latest log time of any episode topic. Setpoints are held values: with a
     start offset, the setpoint in force at the offset is replayed first, at 0. Messages due at
-    the same time keep their log order, setpoints before states.
+    the same time keep their log order, setpoints before states before commands.
 
     Parameters
     ----------
@@ -206,6 +217,9 @@ def replay_plan(
         What to replay.
     start_offset_s : float
         Skip this much of the record [s].
+    commands : bool
+        Also list the recorded valve commands (:data:`COMMAND_TOPIC`), if the bag has any;
+        whether they are published is :func:`replayed_items`' rule.
 
     Returns
     -------
@@ -231,7 +245,7 @@ def replay_plan(
     origin, end = min(every), max(every)
     items: list[tuple[int, int, int, PlanItem]] = []
     duration = 0
-    for rank, name in enumerate(names):
+    for rank, name in enumerate((*names, COMMAND_TOPIC) if commands else names):
         stream = bag.topics.get(name) or []
         sched = replay_schedule([lt for lt, _ in stream], 1.0, start_offset_s=start_offset_s,
                                 origin_ns=origin, end_ns=end, carry_in=name == 'setpoint')
@@ -242,5 +256,34 @@ def replay_plan(
     return [item[3] for item in items], duration
 
 
-__all__ = ['PlanItem', 'ReplayClock', 'Schedule', 'TOPIC_CHOICES', 'check_rate', 'replay_plan',
-           'replay_schedule']
+def replayed_items(items: Sequence[T], publish_commands: bool, *, where: str = '') -> list[T]:
+    """What a replay publishes of the plan ``items`` (``(due_ns, topic, msg)`` tuples such as
+    :class:`PlanItem`): the recorded valve commands only with ``publish_commands``.
+
+    Without it every :data:`COMMAND_TOPIC` item is dropped, so that a replay into a live axis
+    never commands its valve; with it they are kept, and a plan without one is an error (the
+    user asked for commands the bag does not hold).
+
+    Raises
+    ------
+    BagError
+        ``publish_commands`` and no command in ``items``, naming ``where`` (the bag's
+        namespace).
+
+    >>> plan = [(0, 'setpoint', 0.1), (0, 'valve_command', 2.0)]
+    >>> replayed_items(plan, False)
+    [(0, 'setpoint', 0.1)]
+    >>> len(replayed_items(plan, True))
+    2
+    """
+    if not publish_commands:
+        return [item for item in items if item[1] != COMMAND_TOPIC]
+    if not any(item[1] == COMMAND_TOPIC for item in items):
+        msg = (f'publish_commands is true but there are no messages on '
+               f'{where}/{COMMAND_TOPIC} to replay')
+        raise BagError(msg)
+    return list(items)
+
+
+__all__ = ['COMMAND_TOPIC', 'PlanItem', 'ReplayClock', 'Schedule', 'TOPIC_CHOICES', 'check_rate',
+           'replay_plan', 'replay_schedule', 'replayed_items']

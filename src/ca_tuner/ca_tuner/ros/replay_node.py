@@ -3,22 +3,33 @@
 The node reads the episode topics of one namespace of a rosbag2 bag (``--namespace``, see
 :func:`~ca_tuner.bags.io.read_messages`) and publishes the recorded setpoints (default), states or
 both on its relative topics ``setpoint`` / ``state``, so ``--ros-args -r __ns:=/axis1`` replays
-into axis 1 and ``-r setpoint:=...`` remaps. Timing follows :mod:`ca_tuner.bags.replay`: the
-gaps of the recorded log times divided by the rate factor (``--rate``, also the ROS parameter
-``rate``, which may be changed while replaying), measured on the steady wall clock.
+into axis 1 and ``-r setpoint:=...`` remaps.
+
+Timing follows :mod:`ca_tuner.bags.replay`: the gaps of the recorded log times divided by the
+rate factor (``--rate``, also the ROS parameter ``rate``, which may be changed while
+replaying), measured on the steady wall clock.
+
+Valve commands: the recorded ``valve_command`` messages are published only when asked, with the
+read-only parameter ``publish_commands`` (default false; ``--publish-commands`` sets its
+default), on the relative topic ``valve_command``: they open the valve of whatever axis listens
+there. Without it the node has no ``valve_command`` publisher at all, so a replay beside a live
+axis never commands its valve (it logs how many recorded commands it leaves out); asked for,
+a bag without commands is an error (exit code 1). The rule is
+:func:`~ca_tuner.bags.replay.replayed_items`.
 
 Header stamps are rewritten with the node's clock at publish time (ROS time, or sim time with
 ``use_sim_time``), so a controller sees fresh setpoints and states; ``--keep-stamps`` keeps the
 recorded stamps. Messages are converted exactly: the rosbags object is serialized to CDR and
 deserialized into the generated ``pneu_msgs`` type.
 
-QoS: ``setpoint`` reliable, volatile, depth 10 (as the controller subscribes); ``state``
-sensor data (best effort). Before the first message the node waits up to
-``--wait-subscribers`` seconds until every replayed topic has a subscriber, so that the first
-setpoint is not lost; after that it warns and replays anyway.
+QoS: ``setpoint`` and ``valve_command`` reliable, volatile, depth 10 (as the controller
+subscribes and publishes); ``state`` sensor data (best effort). Before the first message the
+node waits up to ``--wait-subscribers`` seconds until every replayed topic has a subscriber, so
+that the first setpoint is not lost; after that it warns and replays anyway.
 
-Exit codes: 0 replayed (or stopped with Ctrl-C), 1 bad bag or nothing to replay (one line
-``replay_bag: error: <bag>: <reason>`` on stderr), 2 bad arguments or parameters.
+Exit codes: 0 replayed (or stopped with Ctrl-C), 1 bad bag, nothing to replay, or
+``publish_commands`` with no recorded command (one line ``replay_bag: error: <bag>: <reason>``
+on stderr), 2 bad arguments or parameters.
 """
 
 from __future__ import annotations
@@ -31,7 +42,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from pneu_msgs.msg import ActuatorState, PositionSetpoint
+from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
 from pneu_util.lifecycle import init
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
@@ -45,10 +56,12 @@ from rclpy.utilities import remove_ros_args
 
 from ca_tuner.bags.io import TOPIC_TYPES, pneu_typestore, read_messages
 from ca_tuner.errors import TunerError
-from ca_tuner.bags.replay import TOPIC_CHOICES, ReplayClock, check_rate, replay_plan
+from ca_tuner.bags.replay import (COMMAND_TOPIC, TOPIC_CHOICES, ReplayClock, check_rate,
+                                  replay_plan, replayed_items)
 
 PROG = 'replay_bag'
-MSG_TYPES: dict[str, Any] = {'setpoint': PositionSetpoint, 'state': ActuatorState}
+MSG_TYPES: dict[str, Any] = {'setpoint': PositionSetpoint, 'state': ActuatorState,
+                             COMMAND_TOPIC: ValveCommand}
 SPIN_MAX_NS = 100_000_000  # longest wait inside the executor [ns]
 SLEEP_BELOW_NS = 2_000_000  # closer than this to a due time, sleep instead of spinning [ns]
 SPIN_EVERY_NS = 50_000_000  # serve parameter requests at least this often in a burst [ns]
@@ -63,7 +76,9 @@ class ReplayNode(Node):
     Parameters
     ----------
     plan : list of (int, str, message)
-        Record time [ns], relative topic and generated message, in publishing order.
+        Record time [ns], relative topic and generated message, in publishing order; its
+        valve commands are published only with the parameter ``publish_commands``
+        (:func:`~ca_tuner.bags.replay.replayed_items`).
     duration_ns : int
         Record time of one pass [ns]; a looped replay starts its next pass there.
     rate : float
@@ -72,17 +87,42 @@ class ReplayNode(Node):
         Replay until stopped.
     keep_stamps : bool
         Keep the recorded header stamps instead of restamping.
+    publish_commands : bool
+        Default of the read-only parameter ``publish_commands``.
+    bag_namespace : str
+        Namespace of the bag's topics (for the error of a bag without commands).
+
+    Raises
+    ------
+    BagError
+        ``publish_commands`` is true and ``plan`` has no valve command.
     """
 
     def __init__(self, plan: list[Item], duration_ns: int, *, rate: float = 1.0,
-                 loop: bool = False, keep_stamps: bool = False) -> None:
+                 loop: bool = False, keep_stamps: bool = False, publish_commands: bool = False,
+                 bag_namespace: str = '') -> None:
         super().__init__('replay_bag')
-        self.plan = plan
+        self.publish_commands = bool(self.declare_parameter(
+            'publish_commands', bool(publish_commands), ParameterDescriptor(
+                description='also publish the recorded valve_command messages: they drive the '
+                            'valve of any axis listening (fixed at start)',
+                read_only=True)).value)
+        self.plan = replayed_items(plan, self.publish_commands, where=bag_namespace)
+        n_commands = sum(topic == COMMAND_TOPIC for _, topic, _ in plan)
+        if self.publish_commands:
+            self.get_logger().warning(
+                f'publish_commands is true: publishing {n_commands} recorded valve command(s) '
+                f'on {self.resolve_topic_name(COMMAND_TOPIC)}; they drive the valve of any '
+                f'axis listening there')
+        elif n_commands:
+            self.get_logger().info(
+                f'not publishing the {n_commands} recorded valve command(s) of the bag '
+                f'(publish_commands is false)')
         self.duration_ns = duration_ns
         self.loop = loop
         self.keep_stamps = keep_stamps
         self.clock: ReplayClock | None = None
-        self.published = {name: 0 for name in dict.fromkeys(topic for _, topic, _ in plan)}
+        self.published = {name: 0 for name in dict.fromkeys(topic for _, topic, _ in self.plan)}
         self.passes = 0
         self.add_on_set_parameters_callback(self._check_params)
         self.add_post_set_parameters_callback(self._apply_params)
@@ -90,7 +130,8 @@ class ReplayNode(Node):
             description='replay speed factor [-] (2.0: twice as fast); changes apply at once',
             dynamic_typing=True))
         self.rate = float(self.get_parameter('rate').value)
-        qos = {'setpoint': QoSProfile(depth=10), 'state': qos_profile_sensor_data}
+        qos = {'setpoint': QoSProfile(depth=10), 'state': qos_profile_sensor_data,
+               COMMAND_TOPIC: QoSProfile(depth=10)}
         self.pubs = {name: self.create_publisher(MSG_TYPES[name], name, qos[name])
                      for name in self.published}
 
@@ -177,8 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line interface of ``replay_bag`` (without the ``--ros-args``)."""
     parser = argparse.ArgumentParser(
         prog=PROG, description="Publish a bag's recorded setpoints or states with their timing.",
-        epilog='ROS arguments follow --ros-args, e.g. --ros-args -r __ns:=/axis1 -p rate:=2.0. '
-               'Exit codes: 0 replayed, 1 bad bag, 2 bad arguments.')
+        epilog='ROS arguments follow --ros-args, e.g. --ros-args -r __ns:=/axis1 -p rate:=2.0 '
+               '-p publish_commands:=true. Exit codes: 0 replayed, 1 bad bag, 2 bad arguments.')
     parser.add_argument('bag', metavar='BAG', help='rosbag2 bag directory (mcap or sqlite3)')
     parser.add_argument('--topics', choices=sorted(TOPIC_CHOICES), default='setpoint',
                         help='what to replay (default: setpoint)')
@@ -193,15 +234,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help='keep the recorded header stamps (default: restamp at publish)')
     parser.add_argument('--wait-subscribers', type=_non_negative, default=5.0, metavar='S',
                         help='wait up to S seconds for subscribers before starting (default 5)')
+    parser.add_argument('--publish-commands', action='store_true',
+                        help='also publish the recorded valve commands (they move a live axis); '
+                             'default of the read-only parameter publish_commands (default: '
+                             'not published)')
     return parser
 
 
-def load_plan(args: argparse.Namespace) -> tuple[list[Item], int]:
-    """Read the bag and convert its messages to the generated types (raises TunerError)."""
+def load_plan(args: argparse.Namespace) -> tuple[list[Item], int, str]:
+    """Read the bag and convert its messages to the generated types (raises TunerError):
+    the plan with the recorded valve commands (the node leaves them out unless asked), its
+    duration [ns] and the bag's namespace."""
     store = pneu_typestore()
     bag = read_messages(args.bag, namespace=args.namespace, typestore=store)
-    items, duration_ns = replay_plan(bag, args.topics, start_offset_s=args.start_offset)
-    if not items:
+    items, duration_ns = replay_plan(bag, args.topics, start_offset_s=args.start_offset,
+                                     commands=True)
+    if not any(it.topic != COMMAND_TOPIC for it in items):
         raise TunerError(f'nothing to replay after the offset of {args.start_offset!r} s')
     if args.loop and duration_ns <= 0:
         raise TunerError(f'--loop needs a record longer than 0 s after the offset of '
@@ -209,7 +257,7 @@ def load_plan(args: argparse.Namespace) -> tuple[list[Item], int]:
     plan = [(it.due_ns, it.topic, deserialize_message(
         bytes(store.serialize_cdr(it.msg, TOPIC_TYPES[it.topic])), MSG_TYPES[it.topic]))
         for it in items]
-    return plan, duration_ns
+    return plan, duration_ns, bag.namespace
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -220,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: 0 for --help, 2 for bad arguments
         return int(exc.code or 0)
     try:
-        plan, duration_ns = load_plan(args)
+        plan, duration_ns, bag_namespace = load_plan(args)
     except TunerError as err:
         print(f"{PROG}: error: {args.bag}: {' '.join(str(err).split())}", file=sys.stderr)
         return 1
@@ -232,7 +280,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     start = time.monotonic()
     try:
         node = ReplayNode(plan, duration_ns, rate=args.rate, loop=args.loop,
-                          keep_stamps=args.keep_stamps)
+                          keep_stamps=args.keep_stamps, publish_commands=args.publish_commands,
+                          bag_namespace=bag_namespace)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         missing = node.wait_for_subscribers(executor, args.wait_subscribers,
@@ -247,6 +296,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterException as err:  # e.g. -p rate:=0
         print(f"{PROG}: error: parameter: {' '.join(str(err).split())}", file=sys.stderr)
         code = 2
+    except TunerError as err:  # publish_commands asked of a bag without commands
+        print(f"{PROG}: error: {args.bag}: {' '.join(str(err).split())}", file=sys.stderr)
+        code = 1
     finally:
         if node is not None:
             counts = ', '.join(f'{name} {n}' for name, n in node.published.items())

@@ -14,8 +14,9 @@ and ``controller.yaml`` (``--params-file`` for the controller) and ``summary.jso
 
 Restarted with the same ``output_dir`` it resumes from ``checkpoint.json`` (the other settings
 must describe the same run). Exit codes: 0 done, 1 tuning failed (axis not answering, bag or
-checkpoint trouble), 2 bad parameters; Ctrl-C or SIGTERM stops it with exit code 0 (the run
-resumes from its checkpoint).
+checkpoint trouble), 2 bad parameters, or a controller started with ``gains_locked`` (read at
+start, before any episode: one error line naming the axis); Ctrl-C or SIGTERM stops it with
+exit code 0 (the run resumes from its checkpoint).
 
 Several axes in lockstep each publish their own sim clock: start each pair with
 ``-r /clock:=<ns>/clock`` so the controllers do not see each other's time; the tuner itself
@@ -49,8 +50,13 @@ from ca_tuner.tuning.offline import write_params_yaml
 from ca_tuner.tuning.online import (EpisodeRecord, OnlineTuning, candidate_params, cost_weights,
                                     refused_cost, trace_cost)
 from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, Invalid, candidate_values,
-                                      check_settings, plain_params, retry_invalid,
-                                      safety_limits)
+                                      check_settings, gains_locked_reason, plain_params,
+                                      retry_invalid, safety_limits)
+
+
+def _error_line(text: str) -> None:
+    """The one line of a tuner that stops on an error: ``tuner: error: <text>``."""
+    print(f'tuner: error: {text}', flush=True)
 
 
 class TunerNode(Node):
@@ -84,6 +90,12 @@ class TunerNode(Node):
                         for ns in s['namespaces']]
         for runner in self.runners:
             runner.wait_for_axis(s['axis_timeout_s'])
+        # a locked controller refuses every candidate: a configuration error, before any episode
+        locked = gains_locked_reason({runner.ns: runner.get_params(['gains_locked'])
+                                      ['gains_locked'] for runner in self.runners})
+        if locked is not None:
+            _error_line(locked)
+            return 2
         self._has_reset = [runner.has_reset() for runner in self.runners]
         names = list(ControllerConfig().to_params())
         self._base = plain_params(self.runners[0].get_params(names))
@@ -216,10 +228,10 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr, flush=True)
     except InvalidParameterTypeException as err:  # e.g. alpha:=1 for a double
         code = 2
-        print(f'tuner: error: {err}', flush=True)
+        _error_line(str(err))
     except TunerError as err:
         code = 1 if node is not None and node.runners else 2
-        print(f'tuner: error: {err}', flush=True)
+        _error_line(str(err))
     finally:
         try:
             if node is not None:

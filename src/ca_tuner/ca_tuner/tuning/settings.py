@@ -2,8 +2,10 @@
 
 :data:`PARAMS` names the tuner node's parameters with default and description (units in the
 text); :func:`check_settings` validates their values (a :class:`~ca_tuner.errors.TunerError`
-naming the bad one) and builds the search space; :func:`retry_invalid` runs an episode again
-while it reports itself invalid (:class:`Invalid`), at most ``max_retries`` times.
+naming the bad one) and builds the search space; :func:`gains_locked_reason` tells which axes
+refuse every gain change (a controller started with ``gains_locked``: nothing to tune);
+:func:`retry_invalid` runs an episode again while it reports itself invalid (:class:`Invalid`),
+at most ``max_retries`` times.
 """
 
 from __future__ import annotations
@@ -136,6 +138,28 @@ def candidate_values(names: Sequence[str], params: Mapping[str, Any]) -> list[fl
     return out
 
 
+def gains_locked_reason(locked: Mapping[str, Any]) -> str | None:
+    """The error naming the axes whose controller has its gains locked, or None if none has.
+
+    ``locked`` maps each axis namespace (``''`` for the root) to the value of its controller's
+    parameter ``gains_locked``: ``True`` refuses every gain change, so no episode could tune
+    that axis; ``False`` or ``None`` (not declared: an older controller or another driver's)
+    does not.
+
+    >>> gains_locked_reason({'/a': False, '/b': None}) is None
+    True
+    >>> gains_locked_reason({'/a': True, '': False})  # doctest: +ELLIPSIS
+    "axis '/a': gains locked: its controller was started with gains_locked = true ..."
+    """
+    axes = [ns or '/' for ns, value in locked.items() if value is True]
+    if not axes:
+        return None
+    which = ', '.join(repr(ns) for ns in axes)
+    return (f'axis {which}: gains locked: its controller was started with gains_locked = true '
+            'and refuses every gain change, so there is nothing to tune; restart it with '
+            '-p gains_locked:=false or leave the axis out of namespaces')
+
+
 class Invalid(NamedTuple):
     """An episode that says nothing about the gains, and why (to be run again)."""
 
@@ -169,4 +193,5 @@ def retry_invalid(attempt: Callable[[], T | Invalid], max_retries: int, *, where
 
 
 __all__ = ['DOUBLE_ARRAY', 'PARAMS', 'POSITIVE', 'Invalid', 'candidate_values',
-           'check_settings', 'plain_params', 'retry_invalid', 'safety_limits']
+           'check_settings', 'gains_locked_reason', 'plain_params', 'retry_invalid',
+           'safety_limits']

@@ -12,8 +12,8 @@ from ca_tuner.errors import TunerError
 from ca_tuner.tuning import settings
 from ca_tuner.tuning.episode_monitor import SafetyLimits
 from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, POSITIVE, Invalid, candidate_values,
-                                      check_settings, plain_params, retry_invalid,
-                                      safety_limits)
+                                      check_settings, gains_locked_reason, plain_params,
+                                      retry_invalid, safety_limits)
 
 
 def _defaults(**changes: Any) -> dict[str, Any]:
@@ -99,3 +99,14 @@ def test_retry_invalid_gives_up() -> None:
     assert len(calls) == 3
     with pytest.raises(TunerError, match='1 invalid episodes in a row'):
         retry_invalid(lambda: Invalid('x'), 0, where='/b')
+
+
+def test_gains_locked_reason_names_each_locked_axis() -> None:
+    """Only a controller that reports gains_locked = True stops the tuner; the error names
+    every such axis (the root as '/') and none of the others."""
+    assert gains_locked_reason({'': False, '/b': None}) is None  # None: not declared
+    reason = gains_locked_reason({'': True, '/b': False, '/c': True})
+    assert reason is not None
+    assert reason.startswith("axis '/', '/c': gains locked: its controller was started with "
+                             'gains_locked = true')
+    assert "'/b'" not in reason and 'gains_locked:=false' in reason
