@@ -29,7 +29,10 @@ def script(k: int, k0: int) -> float:
 def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
     """In lockstep, the published states equal PlantStepper fed the same commands."""
     spawn.start('pneu_plant_sim', 'plant_sim',
-                ['--ros-args', '-p', 'clock_mode:=lockstep', '-p', 'initial_position:=0.02'],
+                ['--ros-args', '-p', 'clock_mode:=lockstep', '-p', 'initial_position:=0.02',
+                 # this process answers the states; on a loaded machine it was seen starved
+                 # for more than the default 2 s, and the plant then (rightly) went on alone
+                 '-p', 'lockstep_timeout_s:=30.0'],
                 label='plant')
     node = probe.node
     states: dict[int, np.ndarray] = {}

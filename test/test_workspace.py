@@ -29,11 +29,13 @@ AMENT_PYTHON_PACKAGES = PACKAGES[1:]
 
 #: top-level import name -> the rosdep key that package.xml declares for it. ROS 2 packages are
 #: keys under their own name; Python distributions under rosdep's ``python3-*`` keys
-#: (``rosbags`` is served by pip only: ``python3-rosbags-pip``). The workspace's own packages
+#: (``rosbags`` and python-control's ``control`` are served by pip only:
+#: ``python3-rosbags-pip``, ``python3-control-pip``). The workspace's own packages
 #: map to themselves (added below). An import missing here fails the test: add its key.
 IMPORT_KEYS = {
     'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces',
+    'control': 'python3-control-pip',
     'launch': 'launch',
     'launch_ros': 'launch_ros',
     'rcl_interfaces': 'rcl_interfaces',
@@ -42,10 +44,12 @@ IMPORT_KEYS = {
     'sensor_msgs': 'sensor_msgs',
     'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs',
+    'cmaes': 'python3-cmaes-pip',
     'hypothesis': 'python3-hypothesis',
     'matplotlib': 'python3-matplotlib',
     'numba': 'python3-numba',
     'numpy': 'python3-numpy',
+    'optuna': 'python3-optuna-pip',
     'pytest': 'python3-pytest',
     'rosbags': 'python3-rosbags-pip',
     'scipy': 'python3-scipy',

@@ -4,7 +4,9 @@ A :class:`Trace` is what every producer (the closed-loop simulator, a recorded b
 into and what every consumer (metrics, cost functions, plots, reports) reads: one sample per
 control step, on the time grid of the states, all in SI units. :class:`StepMetrics` and
 :class:`TrackingMetrics` are what :mod:`ca_tuner.scoring.metrics` computes from it (definitions
-there); :class:`TuneResult` is the outcome of a tuner run (:mod:`ca_tuner.optim`).
+there); :class:`LoopMargins` are the small-signal margins of one controller on one plant
+(:mod:`ca_tuner.scoring.margins`); :class:`TuneResult` is the outcome of a tuner run
+(:mod:`ca_tuner.optim`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from numpy.typing import NDArray
 
 from ca_tuner.errors import TunerError
 
-__all__ = ['StepMetrics', 'TrackingMetrics', 'Trace', 'TuneResult']
+__all__ = ['LoopMargins', 'StepMetrics', 'TrackingMetrics', 'Trace', 'TuneResult']
 
 FloatArray = NDArray[np.float64]
 
@@ -102,6 +104,46 @@ class TrackingMetrics(NamedTuple):
 
     rms_m: float
     peak_m: float
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Small-signal margins of the loop of one controller config on one plant.
+
+    The loop is the linearized open loop broken at the valve input
+    (:func:`ca_tuner.scoring.margins.loop_tf`, eqs 8-12 with the controller's slopes at the
+    origin and the half-period delay of the zero-order hold); the margins are those of
+    :func:`pneu_plant_sim.linear.stability_margins`. For an unstable closed loop
+    (``closed_loop_stable`` False) the margins measure nothing: the loop has none.
+
+    Attributes
+    ----------
+    gain_margin_db : float
+        Gain margin [dB], the smallest over the phase crossovers; ``inf`` without one.
+    phase_margin_deg : float
+        Phase margin [deg] in (-180, 180], the smallest over the gain crossovers; ``inf``
+        without one.
+    delay_margin_s : float
+        Extra loop delay [s] that first puts a closed-loop pole on the imaginary axis (the
+        smallest ``PM_i / w_i`` over the gain crossovers); ``inf`` without a gain crossover.
+    gain_crossover_rad_s : float
+        Gain crossover [rad/s] of ``phase_margin_deg`` (``nan`` if none).
+    phase_crossover_rad_s : float
+        Phase crossover [rad/s] of ``gain_margin_db`` (``nan`` if none).
+    closed_loop_stable : bool
+        Every root of ``den + num`` of the loop has a negative real part.
+    """
+
+    gain_margin_db: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    closed_loop_stable: bool
+
+    def to_dict(self) -> dict[str, float | bool]:
+        """Fields as a dict (floats and the stability flag)."""
+        return {k: (v if isinstance(v, bool) else float(v)) for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True, eq=False)

@@ -37,7 +37,9 @@ import numpy as np
 from .disturbance import Disturbance
 from .errors import PlantError
 from .kernels import advance_one, simulate_kernel, step_batch_kernel
-from .model import N_STATE, flow_stiffness_bound, initial_state, project, rhs
+from .model import (
+    N_STATE, flow_stiffness_bound, friction_mode, friction_stiffness_bound, initial_state,
+    project, rhs, stick)
 from .params import ParamArrays, PlantParams, stack
 
 __all__ = [
@@ -65,7 +67,8 @@ def choose_substeps(params: PlantParams | ParamArrays, dt: float = DT_DEFAULT) -
     """Smallest number of RK4 substeps per period that is accurate and stable.
 
     ``n = max(ceil(dt / H_ACCURACY), ceil(dt lambda_max / LAMBDA_H))`` with ``lambda_max`` from
-    :func:`pneu_plant_sim.model.flow_stiffness_bound` (largest over a batch).
+    :func:`pneu_plant_sim.model.flow_stiffness_bound` (largest over a batch), or the Stribeck
+    slope of :func:`pneu_plant_sim.model.friction_stiffness_bound` where that is larger.
 
     Examples
     --------
@@ -73,7 +76,8 @@ def choose_substeps(params: PlantParams | ParamArrays, dt: float = DT_DEFAULT) -
     14
     """
     _check_dt(dt)
-    lam = float(np.max(flow_stiffness_bound(params)))
+    lam = max(float(np.max(flow_stiffness_bound(params))),
+              float(np.max(friction_stiffness_bound(params))))
     return max(1, math.ceil(dt / H_ACCURACY - 1e-9), math.ceil(dt * lam / LAMBDA_H - 1e-9))
 
 
@@ -236,19 +240,26 @@ def step_batch(x: np.ndarray, u: np.ndarray, fd: np.ndarray, params: ParamArrays
 def step_batch_numpy(x: np.ndarray, u: np.ndarray | float, fd: np.ndarray | float,
                      params: ParamArrays | PlantParams, dt: float = DT_DEFAULT,
                      substeps: int = 10) -> np.ndarray:
-    """Reference numpy path of :func:`step_batch` (RK4 on :func:`pneu_plant_sim.model.rhs`)."""
+    """Reference numpy path of :func:`step_batch` (RK4 on :func:`pneu_plant_sim.model.rhs`,
+    each substep followed by :func:`~pneu_plant_sim.model.project`; with friction the mode of
+    :func:`~pneu_plant_sim.model.friction_mode` at the substep's start is held over it and
+    :func:`~pneu_plant_sim.model.stick` follows the projection)."""
     _check_dt(dt)
     _check_substeps(substeps)
     s = np.asarray(x, dtype=np.float64)
     h = dt / substeps
     u_arr = np.nan_to_num(np.asarray(u, dtype=np.float64))
     fd_arr = np.nan_to_num(np.asarray(fd, dtype=np.float64))
+    friction = bool(np.any(np.asarray(params.Fs) > 0.0))
     for _ in range(substeps):
-        k1 = rhs(0.0, s, u_arr, params, fd_arr)
-        k2 = rhs(0.0, s + 0.5 * h * k1, u_arr, params, fd_arr)
-        k3 = rhs(0.0, s + 0.5 * h * k2, u_arr, params, fd_arr)
-        k4 = rhs(0.0, s + h * k3, u_arr, params, fd_arr)
+        d = friction_mode(s, fd_arr, params) if friction else None
+        k1 = rhs(0.0, s, u_arr, params, fd_arr, d)
+        k2 = rhs(0.0, s + 0.5 * h * k1, u_arr, params, fd_arr, d)
+        k3 = rhs(0.0, s + 0.5 * h * k2, u_arr, params, fd_arr, d)
+        k4 = rhs(0.0, s + h * k3, u_arr, params, fd_arr, d)
         s = project(s + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4), params)
+        if d is not None:
+            s = stick(s, d, fd_arr, params)
     return s
 
 

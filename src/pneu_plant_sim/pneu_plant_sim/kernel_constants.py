@@ -61,8 +61,24 @@ K_SPOOL_GAIN = 19
 K_INV_TAU_V = 20
 #: Valve input limit ``u_max`` [V].
 K_U_MAX = 21
+#: Optional friction (eq 2): Coulomb force ``Fc`` [N], Stribeck drop ``Fs - Fc`` [N], static
+#: force ``Fs`` [N] (0: friction off), ``1 / v_stribeck`` [s/m], stick band ``v_stick`` [m/s].
+K_COULOMB = 22
+K_STRIBECK_DROP = 23
+K_STATIC = 24
+K_INV_V_STRIBECK = 25
+K_V_STICK = 26
+#: Optional valve effects (eq 6): spool overlap ``x_overlap`` [m], opening factor of the
+#: retracting edges ``flow_gain_ratio`` [-], laminar leak conductance of every metering edge
+#: ``q_leak / (Ps - Patm)`` [kg/(s Pa)].
+K_X_OVERLAP = 27
+K_RETRACT_GAIN = 28
+K_LEAK_CONDUCTANCE = 29
+#: 1.0 if any optional effect is on (friction or a valve effect), else 0.0: the kernels take
+#: the paper's plain path for a batch without effects.
+K_EFFECTS = 30
 #: Number of rows.
-N_CONSTANTS = 22
+N_CONSTANTS = 31
 
 
 def kernel_constants(fields: Mapping[str, object]) -> np.ndarray:
@@ -113,4 +129,16 @@ def kernel_constants(fields: Mapping[str, object]) -> np.ndarray:
     k[:, K_SPOOL_GAIN] = col('kv')
     k[:, K_INV_TAU_V] = 1.0 / col('tau_v')
     k[:, K_U_MAX] = col('u_max')
+    fc = col('Fc')
+    fs = col('Fs')
+    k[:, K_COULOMB] = fc
+    k[:, K_STRIBECK_DROP] = fs - fc
+    k[:, K_STATIC] = fs
+    k[:, K_INV_V_STRIBECK] = 1.0 / col('v_stribeck')
+    k[:, K_V_STICK] = col('v_stick')
+    k[:, K_X_OVERLAP] = col('x_overlap')
+    k[:, K_RETRACT_GAIN] = col('flow_gain_ratio')
+    k[:, K_LEAK_CONDUCTANCE] = col('q_leak') / (col('Ps') - col('Patm'))
+    k[:, K_EFFECTS] = ((fs > 0.0) | (col('x_overlap') > 0.0) | (col('q_leak') > 0.0)
+                       | (col('flow_gain_ratio') != 1.0)).astype(np.float64)
     return np.ascontiguousarray(k)

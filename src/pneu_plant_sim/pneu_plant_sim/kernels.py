@@ -19,6 +19,12 @@ of :func:`pneu_plant_sim.model.project` (end stops, pressure bounds, spool strok
 The kernels read the per-set constants from a table of shape (N_CONSTANTS, B)
 (:mod:`pneu_plant_sim.kernel_constants`, ``ParamArrays.derived_t``). Inputs are saturated to
 ``+-u_max`` and ``+-FD_MAX``; a NaN input counts as 0 (the wrappers refuse NaN before).
+
+The optional plant effects (friction with sticking, valve overlap, null leakage, unequal flow
+gains; :mod:`pneu_plant_sim.model`) sit behind the ``effects`` argument of :func:`_rhs` and
+:func:`_rk4_substep`. The loops pass it as a constant, chosen once per call from the row
+``K_EFFECTS`` of the table, so a batch without effects runs the paper's path with no extra
+code in its (vectorized) inner loop.
 """
 
 from __future__ import annotations
@@ -29,9 +35,11 @@ import numba
 import numpy as np
 
 from .kernel_constants import (
-    K_ALPHA_GAMMA, K_AREA, K_DAMPING, K_FLOW_COEFF, K_GAMMA_R_T, K_INV_MASS, K_INV_SUBSONIC_SPAN,
-    K_INV_TAU_V, K_P_ATM, K_P_CRIT, K_P_SUPPLY, K_R_LIN, K_REG_CURVATURE, K_REG_SLOPE,
-    K_SPOOL_GAIN, K_U_MAX, K_V10, K_V20, K_V_DEAD, K_X_LEAK, K_X_STOP, K_XV_MAX)
+    K_ALPHA_GAMMA, K_AREA, K_COULOMB, K_DAMPING, K_EFFECTS, K_FLOW_COEFF, K_GAMMA_R_T,
+    K_INV_MASS, K_INV_SUBSONIC_SPAN, K_INV_TAU_V, K_INV_V_STRIBECK, K_LEAK_CONDUCTANCE, K_P_ATM,
+    K_P_CRIT, K_P_SUPPLY, K_R_LIN, K_REG_CURVATURE, K_REG_SLOPE, K_RETRACT_GAIN, K_SPOOL_GAIN,
+    K_STATIC, K_STRIBECK_DROP, K_U_MAX, K_V10, K_V20, K_V_DEAD, K_V_STICK, K_X_LEAK,
+    K_X_OVERLAP, K_X_STOP, K_XV_MAX)
 from .model import FD_MAX, N_STATE
 
 __all__ = ['advance_one', 'rhs_compiled', 'simulate_kernel', 'step_batch_kernel']
@@ -68,22 +76,58 @@ def _constants(table: np.ndarray, b: int) -> tuple[float, ...]:  # pragma: no co
             table[K_INV_SUBSONIC_SPAN, b], table[K_R_LIN, b], table[K_REG_SLOPE, b],
             table[K_REG_CURVATURE, b], table[K_FLOW_COEFF, b], table[K_GAMMA_R_T, b],
             table[K_ALPHA_GAMMA, b], table[K_SPOOL_GAIN, b], table[K_INV_TAU_V, b],
-            table[K_U_MAX, b])
+            table[K_U_MAX, b], table[K_COULOMB, b], table[K_STRIBECK_DROP, b],
+            table[K_STATIC, b], table[K_INV_V_STRIBECK, b], table[K_V_STICK, b],
+            table[K_X_OVERLAP, b], table[K_RETRACT_GAIN, b], table[K_LEAK_CONDUCTANCE, b])
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _friction_mode(pos: float, vel: float, p1: float, p2: float, fd: float,
+                   k: tuple[float, ...]) -> float:  # pragma: no cover
+    """Friction mode of a state (:func:`pneu_plant_sim.model.friction_mode`): -1, +1 sliding
+    direction, 0 stuck (or friction off); ``fd`` already saturated."""
+    x_stop, area, f_static, v_stick = k[0], k[1], k[24], k[26]
+    if f_static <= 0.0:
+        return 0.0
+    v_eff = min(vel, 0.0) if pos >= x_stop else (max(vel, 0.0) if pos <= -x_stop else vel)
+    if abs(v_eff) <= v_stick:
+        f_app = area * (p1 - p2) - fd
+        if abs(f_app) <= f_static:
+            return 0.0
+        return 1.0 if f_app > 0.0 else -1.0
+    return 1.0 if v_eff > 0.0 else -1.0
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: float,
-         k: tuple[float, ...]) -> tuple[float, float, float, float, float]:  # pragma: no cover
+         k: tuple[float, ...], effects: bool, mode: float
+         ) -> tuple[float, float, float, float, float]:  # pragma: no cover
     """Corrected eqs (1)-(6) for one state; ``u``, ``fd`` already saturated, ``k`` from
-    :func:`_constants`. Returns ``(x', v', P1', P2', xv')``."""
+    :func:`_constants`. Returns ``(x', v', P1', P2', xv')``.
+
+    ``effects`` selects the path with the optional effects (friction, valve overlap, leakage,
+    unequal gains; :func:`pneu_plant_sim.model.rhs`); the callers pass a constant where they
+    can, so that the inlined paper path carries none of their code. ``mode`` is the friction
+    mode held over the substep (:func:`_friction_mode`; used with friction on only)."""
     (x_stop, area, damping, inv_mass, v_dead, v10, v20, xv_max, x_leak, p_supply, p_atm,
      p_crit, inv_span, r_lin, reg_slope, reg_curv, flow_coeff, gamma_r_t, alpha_gamma,
-     spool_gain, inv_tau_v, _) = k
+     spool_gain, inv_tau_v, _, coulomb, stribeck_drop, f_static, inv_v_stribeck, v_stick,
+     x_overlap, retract_gain, leak_g) = k
     # end stops: no velocity and no acceleration into a stop (eqs 1-2)
     at_hi = pos >= x_stop
     at_lo = pos <= -x_stop
     v_eff = min(vel, 0.0) if at_hi else (max(vel, 0.0) if at_lo else vel)
     acc = (area * (p1 - p2) - damping * v_eff - fd) * inv_mass
+    if effects and f_static > 0.0:
+        # friction (eq 2): stuck (mode 0), or sliding in the direction of the mode (Stribeck)
+        if mode == 0.0:
+            v_eff = 0.0
+            acc = 0.0
+        else:
+            f_app = area * (p1 - p2) - fd
+            w = v_eff * inv_v_stribeck
+            f_fric = mode * (coulomb + stribeck_drop * math.exp(-(w * w)))
+            acc = (f_app - damping * v_eff - f_fric) * inv_mass
     blocked = (v_eff == 0.0) & ((at_hi & (acc > 0.0)) | (at_lo & (acc < 0.0)))
     acc = 0.0 if blocked else acc
     # chamber volumes with the dead-volume floor
@@ -94,10 +138,14 @@ def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: 
     v2 = max(raw2, v_dead)
     dv1 = area * v_eff if raw1 > v_dead else 0.0
     dv2 = -area * v_eff if raw2 > v_dead else 0.0
-    # valve: four metering edges (eq 6)
+    # valve: four metering edges (eq 6), with overlap and unequal gains on the effects path
     xv_c = min(max(xv, -xv_max), xv_max)
-    open_pos = max(xv_c, 0.0) + x_leak
-    open_neg = max(-xv_c, 0.0) + x_leak
+    if effects:
+        open_pos = max(xv_c - x_overlap, 0.0) + x_leak
+        open_neg = retract_gain * max(-xv_c - x_overlap, 0.0) + x_leak
+    else:
+        open_pos = max(xv_c, 0.0) + x_leak
+        open_neg = max(-xv_c, 0.0) + x_leak
     m1 = (_orifice_flow(p_supply, p1, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
                         flow_coeff)
           - _orifice_flow(p1, p_atm, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
@@ -106,6 +154,10 @@ def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: 
                         flow_coeff)
           - _orifice_flow(p2, p_atm, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
                           flow_coeff))
+    if effects and leak_g > 0.0:
+        # laminar null leakage across every metering edge
+        m1 = m1 + leak_g * ((p_supply - p1) - (p1 - p_atm))
+        m2 = m2 + leak_g * ((p_supply - p2) - (p2 - p_atm))
     # chambers (eqs 3-4, corrected work term), ideal relief at Ps and Patm
     dp1 = (gamma_r_t * m1 - alpha_gamma * p1 * dv1) / v1
     dp2 = (gamma_r_t * m2 - alpha_gamma * p2 * dv2) / v2
@@ -117,19 +169,22 @@ def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
 def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float, fd: float,
-                 k: tuple[float, ...], h: float) -> tuple[float, float, float, float, float
-                                              ]:  # pragma: no cover
+                 k: tuple[float, ...], h: float, effects: bool
+                 ) -> tuple[float, float, float, float, float]:  # pragma: no cover
     """One RK4 substep of ``h`` [s] from the state ``(x0..x4)``, then the projection of
-    :func:`pneu_plant_sim.model.project`."""
+    :func:`pneu_plant_sim.model.project`. On the effects path the friction mode of the start
+    state is held over the substep and the sticking of :func:`pneu_plant_sim.model.stick`
+    follows the projection."""
     hh = 0.5 * h
     h6 = h / 6.0
-    a0, a1, a2, a3, a4 = _rhs(x0, x1, x2, x3, x4, u, fd, k)
+    mode = _friction_mode(x0, x1, x2, x3, fd, k) if effects else 0.0
+    a0, a1, a2, a3, a4 = _rhs(x0, x1, x2, x3, x4, u, fd, k, effects, mode)
     b0, b1, b2, b3, b4 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
-                              x4 + hh * a4, u, fd, k)
+                              x4 + hh * a4, u, fd, k, effects, mode)
     c0, c1, c2, c3, c4 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
-                              x4 + hh * b4, u, fd, k)
+                              x4 + hh * b4, u, fd, k, effects, mode)
     e0, e1, e2, e3, e4 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-                              x4 + h * c4, u, fd, k)
+                              x4 + h * c4, u, fd, k, effects, mode)
     x0 += h6 * (a0 + 2.0 * (b0 + c0) + e0)
     x1 += h6 * (a1 + 2.0 * (b1 + c1) + e1)
     x2 += h6 * (a2 + 2.0 * (b2 + c2) + e2)
@@ -137,8 +192,16 @@ def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float
     x4 += h6 * (a4 + 2.0 * (b4 + c4) + e4)
     x_stop, xv_max, p_supply, p_atm = k[0], k[7], k[9], k[10]
     x1 = min(x1, 0.0) if x0 >= x_stop else (max(x1, 0.0) if x0 <= -x_stop else x1)
-    return (min(max(x0, -x_stop), x_stop), x1, min(max(x2, p_atm), p_supply),
-            min(max(x3, p_atm), p_supply), min(max(x4, -xv_max), xv_max))
+    x0 = min(max(x0, -x_stop), x_stop)
+    x2 = min(max(x2, p_atm), p_supply)
+    x3 = min(max(x3, p_atm), p_supply)
+    x4 = min(max(x4, -xv_max), xv_max)
+    if effects:
+        f_static, v_stick = k[24], k[26]
+        if f_static > 0.0 and (abs(x1) <= v_stick or x1 * mode < 0.0) \
+                and abs(k[1] * (x2 - x3) - fd) <= f_static:
+            x1 = 0.0
+    return x0, x1, x2, x3, x4
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -157,25 +220,43 @@ def advance_one(state: np.ndarray, u: float, fd: float, table: np.ndarray, h: fl
     k = _constants(table, 0)
     u, fd = _saturated(u, fd, k[21])
     x0, x1, x2, x3, x4 = state[0], state[1], state[2], state[3], state[4]
-    for _ in range(n):
-        x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h)
+    if table[K_EFFECTS, 0] != 0.0:
+        for _ in range(n):
+            x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h, True)
+    else:
+        for _ in range(n):
+            x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h, False)
     state[0], state[1], state[2], state[3], state[4] = x0, x1, x2, x3, x4
 
 
 @numba.njit(cache=True, error_model='numpy')
 def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                    h: float, n: int) -> None:  # pragma: no cover
-    """Advance ``states`` (5, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD)."""
+    """Advance ``states`` (5, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD).
+
+    A batch in which no set has an optional effect runs the paper's path; otherwise every set
+    runs the effects path (an effect that is off there has zero coefficients)."""
     n_sets = states.shape[1]
     u_sat = np.empty(n_sets)
     fd_sat = np.empty(n_sets)
+    effects = False
     for b in range(n_sets):
         u_sat[b], fd_sat[b] = _saturated(u[b], fd[b], table[K_U_MAX, b])
-    for _ in range(n):
-        for b in range(n_sets):
-            states[0, b], states[1, b], states[2, b], states[3, b], states[4, b] = _rk4_substep(
-                states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
-                u_sat[b], fd_sat[b], _constants(table, b), h)
+        effects = effects or table[K_EFFECTS, b] != 0.0
+    if effects:
+        for _ in range(n):
+            for b in range(n_sets):
+                (states[0, b], states[1, b], states[2, b], states[3, b],
+                 states[4, b]) = _rk4_substep(
+                    states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
+                    u_sat[b], fd_sat[b], _constants(table, b), h, True)
+    else:
+        for _ in range(n):
+            for b in range(n_sets):
+                (states[0, b], states[1, b], states[2, b], states[3, b],
+                 states[4, b]) = _rk4_substep(
+                    states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
+                    u_sat[b], fd_sat[b], _constants(table, b), h, False)
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -220,8 +301,10 @@ def _rhs_rows(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
     for b in range(x.shape[0]):
         k = _constants(table, b)
         ub, fb = _saturated(u[b], fd[b], k[21])
+        mode = _friction_mode(x[b, 0], x[b, 1], x[b, 2], x[b, 3], fb, k)
         out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4] = _rhs(
-            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], ub, fb, k)
+            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], ub, fb, k, table[K_EFFECTS, b] != 0.0,
+            mode)
 
 
 def rhs_compiled(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray

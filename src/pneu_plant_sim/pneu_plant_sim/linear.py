@@ -18,16 +18,22 @@ With a critical-centre valve at null (Cp1 = Cp2 = 0) this is an integrator, the 
 the pneumatic spring mode ``wn^2 = alpha gamma A^2 (P1/V1 + P2/V2) / M``,
 ``2 zeta wn = b / M`` (about 7.2 Hz, zeta 0.40 at nominal). Exact common factors ``s`` of the
 numerator and denominator are cancelled.
+
+Frequency responses and the gain, phase and delay margins of a loop (:func:`stability_margins`,
+:func:`margins`) are computed by python-control (``control``); its polynomial method finds
+every crossover of the plant's loops (the tests check it against closed forms and a
+brute-force grid), so no search of our own is kept.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
+import control
 import numpy as np
 from scipy import signal
-from scipy.optimize import brentq
 
 from .errors import PlantError
 from .model import FD_MAX, N_STATE, chamber_flows, rhs
@@ -35,6 +41,7 @@ from .params import PlantParams
 
 __all__ = [
     'OperatingPoint',
+    'StabilityMargins',
     'flow_coefficients',
     'freqresp',
     'jacobian',
@@ -44,6 +51,7 @@ __all__ = [
     'poles',
     'spring_mode',
     'ss_freqresp',
+    'stability_margins',
     'transfer_functions',
 ]
 
@@ -270,26 +278,135 @@ def spring_mode(params: PlantParams, op: OperatingPoint) -> tuple[float, float]:
     return float(wn / (2 * math.pi)), float(-pole.real / wn)
 
 
+def _tf(num: np.ndarray, den: np.ndarray) -> Any:
+    """``num / den`` as a python-control transfer function, after checking the polynomials."""
+    n = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), 'f')
+    d = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), 'f')
+    if n.size == 0 or d.size == 0 or not (np.all(np.isfinite(n)) and np.all(np.isfinite(d))):
+        raise PlantError(f'need finite, non-zero num and den, got {num!r}, {den!r}')
+    return control.tf(n, d)
+
+
 def freqresp(num: np.ndarray, den: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``L(j w)`` of a polynomial transfer function at frequencies ``w`` [rad/s]."""
-    s = 1j * np.asarray(w, dtype=np.float64)
-    return np.asarray(np.polyval(num, s) / np.polyval(den, s))
+    """``L(j w)`` of a polynomial transfer function at frequencies ``w`` [rad/s].
+
+    Evaluated by python-control (:class:`control.TransferFunction` at ``s = j w``).
+    """
+    s = 1j * np.atleast_1d(np.asarray(w, dtype=np.float64))
+    return np.asarray(_tf(num, den)(s), dtype=complex).reshape(s.shape)
 
 
 def ss_freqresp(A: np.ndarray, B: np.ndarray, C: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``C (j w I - A)^-1 B`` (single input, single output) at frequencies ``w`` [rad/s]."""
-    n = A.shape[0]
-    out = np.empty(len(w), dtype=complex)
-    for i, wi in enumerate(np.asarray(w, dtype=np.float64)):
-        out[i] = (C @ np.linalg.solve(1j * wi * np.eye(n) - A, B)).item()
-    return out
+    """``C (j w I - A)^-1 B`` (single input, single output) at frequencies ``w`` [rad/s].
+
+    Evaluated by python-control (:class:`control.StateSpace` at ``s = j w``).
+    """
+    s = 1j * np.atleast_1d(np.asarray(w, dtype=np.float64))
+    sys = control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])))
+    return np.asarray(sys(s), dtype=complex).reshape(s.shape)
+
+
+@dataclass(frozen=True)
+class StabilityMargins:
+    """Classical margins of an open loop ``L(s)`` (:func:`stability_margins`).
+
+    Attributes
+    ----------
+    gain_margin : float
+        ``1 / |L(j w_pc)|`` [-] (not in dB), the smallest over the phase crossovers; ``inf``
+        without a phase crossover.
+    phase_margin_deg : float
+        ``180 + arg L(j w_gc)`` [deg] wrapped to (-180, 180], the smallest over the gain
+        crossovers; ``inf`` without a gain crossover.
+    delay_margin_s : float
+        The smallest extra loop delay [s] that puts a closed-loop pole on the imaginary axis:
+        ``min_i phi_i / w_i`` over the gain crossovers ``w_i`` [rad/s], with ``phi_i`` the
+        phase margin at ``w_i`` taken in [0, 2 pi) [rad] (a delay ``tau`` lags the phase by
+        ``w tau``); ``inf`` without a gain crossover. For a stable closed loop it is the delay
+        margin; an unstable one has no margin, whatever this number says.
+    gain_crossover_rad_s : float
+        ``w_gc`` [rad/s] of ``phase_margin_deg`` (``nan`` if none).
+    phase_crossover_rad_s : float
+        ``w_pc`` [rad/s] of ``gain_margin`` (``nan`` if none).
+    delay_crossover_rad_s : float
+        The gain crossover [rad/s] at which the delay margin is reached (``nan`` if none).
+    """
+
+    gain_margin: float
+    phase_margin_deg: float
+    delay_margin_s: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    delay_crossover_rad_s: float
+
+    @property
+    def gain_margin_db(self) -> float:
+        """``20 log10(gain_margin)`` [dB] (``inf`` without a phase crossover)."""
+        gm = self.gain_margin
+        if not math.isfinite(gm):
+            return gm
+        return 20.0 * math.log10(gm) if gm > 0.0 else -math.inf
+
+
+def stability_margins(num: np.ndarray, den: np.ndarray) -> StabilityMargins:
+    """Gain, phase and delay margins of an open loop ``L(s) = num(s) / den(s)``.
+
+    The crossovers come from :func:`control.stability_margins` (python-control, polynomial
+    method: the real roots of ``|num(j w)|^2 - |den(j w)|^2`` and of ``Im L(j w)``, so every
+    crossover is found, none bracketed on a grid); frequencies ``w <= 0`` are left out. Where
+    several crossings exist the smallest margin of each kind is returned (python-control's own
+    choice without ``returnall`` is the one closest to 0 dB or 0 deg instead).
+
+    Parameters
+    ----------
+    num, den : array_like
+        Polynomial coefficients, highest power first.
+
+    Returns
+    -------
+    StabilityMargins
+
+    Raises
+    ------
+    PlantError
+        If ``num`` or ``den`` is empty, zero or not finite.
+
+    Examples
+    --------
+    >>> m = stability_margins([1.0], [1.0, 1.0, 0.0])   # 1 / (s (s+1))
+    >>> round(m.phase_margin_deg, 4), round(m.gain_crossover_rad_s, 6)
+    (51.8273, 0.786151)
+    >>> round(m.delay_margin_s, 6), m.gain_margin
+    (1.150614, inf)
+    """
+    sys = _tf(num, den)
+    gms, pms, _, w_pc, w_gc, _ = control.stability_margins(sys, returnall=True)
+    gms, pms = np.asarray(gms, dtype=float), np.asarray(pms, dtype=float)
+    w_pc, w_gc = np.asarray(w_pc, dtype=float), np.asarray(w_gc, dtype=float)
+    keep_pc, keep_gc = w_pc > 0.0, w_gc > 0.0
+    gms, w_pc = gms[keep_pc], w_pc[keep_pc]
+    pms, w_gc = np.where(pms[keep_gc] == -180.0, 180.0, pms[keep_gc]), w_gc[keep_gc]
+    gm, wpc = math.inf, math.nan
+    if gms.size:
+        i = int(np.argmin(gms))
+        gm, wpc = float(gms[i]), float(w_pc[i])
+    pm, wgc, dm, wdm = math.inf, math.nan, math.inf, math.nan
+    if pms.size:
+        i = int(np.argmin(pms))
+        pm, wgc = float(pms[i]), float(w_gc[i])
+        delays = np.radians(np.remainder(pms, 360.0)) / w_gc
+        j = int(np.argmin(delays))
+        dm, wdm = float(delays[j]), float(w_gc[j])
+    return StabilityMargins(gain_margin=gm, phase_margin_deg=pm, delay_margin_s=dm,
+                            gain_crossover_rad_s=wgc, phase_crossover_rad_s=wpc,
+                            delay_crossover_rad_s=wdm)
 
 
 def margins(num: np.ndarray, den: np.ndarray) -> tuple[float, float, float, float]:
     """Gain and phase margins of an open loop ``L(s) = num(s) / den(s)``.
 
-    Crossings are bracketed on a dense logarithmic grid spanning the poles and zeros, then
-    refined with Brent's method. Where several crossings exist, the smallest margin is returned.
+    The first four fields of :func:`stability_margins` (python-control); where several
+    crossings exist, the smallest margin is returned.
 
     Parameters
     ----------
@@ -313,46 +430,5 @@ def margins(num: np.ndarray, den: np.ndarray) -> tuple[float, float, float, floa
     >>> round(gm, 6), round(wpc, 6)
     (3.0, 1.414214)
     """
-    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), 'f')
-    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), 'f')
-    if num.size == 0 or den.size == 0 or not (np.all(np.isfinite(num))
-                                              and np.all(np.isfinite(den))):
-        raise PlantError(f'need finite, non-zero num and den, got {num!r}, {den!r}')
-    roots = np.concatenate([np.roots(num), np.roots(den)]) if num.size > 1 else np.roots(den)
-    mags = np.abs(roots[np.abs(roots) > 1e-12])
-    lo = (mags.min() if mags.size else 1.0) * 1e-3
-    hi = (mags.max() if mags.size else 1.0) * 1e3
-    w = np.logspace(math.log10(lo), math.log10(hi), 20000)
-    resp = freqresp(num, den, w)
-    mag = np.abs(resp)
-    phase = np.unwrap(np.angle(resp))
-
-    def phase_at(wi: float, ref: float) -> float:
-        ph = float(np.angle(freqresp(num, den, np.array([wi]))[0]))
-        return ph + 2 * math.pi * round((ref - ph) / (2 * math.pi))
-
-    # gain crossovers
-    pm_best, wgc_best = math.inf, math.nan
-    lm = np.log(np.maximum(mag, 1e-300))
-    for i in np.nonzero(np.sign(lm[:-1]) * np.sign(lm[1:]) < 0)[0]:
-        wc = brentq(lambda v: math.log(abs(freqresp(num, den, np.array([v]))[0])),
-                    w[i], w[i + 1], xtol=1e-14, rtol=1e-13)
-        ph_deg = math.degrees(phase_at(wc, phase[i]))
-        pm = (180.0 + ph_deg + 180.0) % 360.0 - 180.0
-        if pm == -180.0:
-            pm = 180.0
-        if pm < pm_best:
-            pm_best, wgc_best = pm, wc
-    # phase crossovers: unwrapped phase crosses -180 deg + k 360 deg
-    gm_best, wpc_best = math.inf, math.nan
-    shifted = (phase + math.pi) / (2 * math.pi)     # integer at a crossover
-    k = np.floor(shifted)
-    for i in np.nonzero(k[:-1] != k[1:])[0]:
-        target = max(k[i], k[i + 1]) * 2 * math.pi - math.pi
-        ref = phase[i]
-        wc = brentq(lambda v: phase_at(v, ref) - target, w[i], w[i + 1], xtol=1e-14,
-                    rtol=1e-13)
-        gm = float(1.0 / abs(freqresp(num, den, np.array([wc]))[0]))
-        if gm < gm_best:
-            gm_best, wpc_best = gm, wc
-    return float(gm_best), float(pm_best), float(wgc_best), float(wpc_best)
+    m = stability_margins(num, den)
+    return m.gain_margin, m.phase_margin_deg, m.gain_crossover_rad_s, m.phase_crossover_rad_s

@@ -38,10 +38,29 @@ further has a zero pressure derivative (this is reached when a chamber connected
 compressed by the moving piston, where the real pressure would exceed supply by a few kPa), and
 :func:`project` clamps the pressures after each substep; with the saturations this makes every
 finite input sequence give a finite state.
+
+Optional effects of real axes, all off by default (the paper's plant; doc/model.md, section
+'Optional plant effects'), each a :class:`~pneu_plant_sim.params.PlantParams` field:
+
+* friction (``Fs > 0``): eq (2) becomes ``v' = (F_app - b v - F_f) / M`` with the applied force
+  ``F_app = A (P1 - P2) - fd`` and the Stribeck curve ``F_f = (Fc + (Fs - Fc)
+  exp(-(v / v_stribeck)^2)) d`` (:func:`sliding_friction`), ``d`` the direction of sliding.
+  The friction mode ``d`` (:func:`friction_mode`) is -1 or +1 while sliding and 0 while stuck:
+  inside the Karnopp band ``|v| <= v_stick`` the piston counts as at rest, it sticks if
+  ``|F_app| <= Fs`` (``x' = 0``, ``v' = 0``: friction balances ``F_app``) and otherwise breaks
+  away in the direction of ``F_app``; outside the band ``d = sign(v)``. The integrator takes
+  the mode at the start of each substep and holds it over the substep (so each RK4 substep
+  sees a smooth right-hand side), then :func:`stick` sets the velocity to exactly 0 where
+  friction holds the piston and the velocity is in the band or passed through rest against
+  ``d``: a stuck piston neither drifts nor chatters;
+* valve (eq 6): spool overlap ``x_overlap`` (every edge opens only beyond ``+-x_overlap``), the
+  retracting edges' opening scaled by ``flow_gain_ratio``, and a laminar null leakage
+  ``G (Pu - Pd)`` across every edge, ``G = q_leak / (Ps - Patm)`` (see :func:`chamber_flows`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Union
 
 import numpy as np
@@ -49,7 +68,8 @@ import numpy as np
 from .errors import PlantError
 from .flow import flow_ratio_factor
 from .kernel_constants import (
-    K_FLOW_COEFF, K_GAMMA_R_T, K_REG_SLOPE, K_V_DEAD, K_X_LEAK, K_XV_MAX, kernel_constants)
+    K_FLOW_COEFF, K_GAMMA_R_T, K_INV_MASS, K_INV_V_STRIBECK, K_LEAK_CONDUCTANCE, K_REG_SLOPE,
+    K_RETRACT_GAIN, K_STRIBECK_DROP, K_V_DEAD, K_X_LEAK, K_XV_MAX, kernel_constants)
 from .params import ParamArrays, PlantParams
 
 #: One parameter set or a batch of them.
@@ -67,10 +87,14 @@ __all__ = [
     'chamber_flows',
     'chamber_volumes',
     'flow_stiffness_bound',
+    'friction_mode',
+    'friction_stiffness_bound',
     'initial_state',
     'mass_flow',
     'project',
     'rhs',
+    'sliding_friction',
+    'stick',
 ]
 
 #: State index: piston position [m].
@@ -125,14 +149,83 @@ def chamber_flows(p1: np.ndarray | float, p2: np.ndarray | float, xv: np.ndarray
     ``xv > 0`` connects chamber 1 to supply and chamber 2 to exhaust, ``xv < 0`` the reverse;
     each of the four edges is also open by ``x_leak``. ``xv`` is limited to the spool stroke
     ``+-kv u_max``.
+
+    Valve effects (off by default): with an overlap ``x_overlap`` the edges of a direction open
+    by ``max(|xv| - x_overlap, 0)``, so no flow passes for ``|xv| <= x_overlap``; the opening of
+    the retracting edges (``xv < 0``) is scaled by ``flow_gain_ratio`` (the ``x_leak`` opening
+    is not); every edge passes the laminar clearance leak ``G (Pu - Pd)`` with
+    ``G = q_leak / (Ps - Patm)``, so with both ports blocked the valve leaks ``q_leak`` from
+    supply to exhaust::
+
+        m1' += G ((Ps - P1) - (P1 - Patm)),   m2' += G ((Ps - P2) - (P2 - Patm))
     """
     xv_max = params.kv * params.u_max
     xv = np.clip(xv, -xv_max, xv_max)
-    pos = np.maximum(xv, 0.0) + params.x_leak
-    neg = np.maximum(-xv, 0.0) + params.x_leak
+    effects = _valve_effects(params)
+    if np.any(effects):
+        pos = np.maximum(xv - params.x_overlap, 0.0) + params.x_leak
+        neg = params.flow_gain_ratio * np.maximum(-xv - params.x_overlap, 0.0) + params.x_leak
+    else:
+        pos = np.maximum(xv, 0.0) + params.x_leak
+        neg = np.maximum(-xv, 0.0) + params.x_leak
     m1 = mass_flow(params.Ps, p1, pos, params) - mass_flow(p1, params.Patm, neg, params)
     m2 = mass_flow(params.Ps, p2, neg, params) - mass_flow(p2, params.Patm, pos, params)
+    if np.any(np.asarray(params.q_leak) > 0.0):
+        g = params.q_leak / (params.Ps - params.Patm)
+        m1 = m1 + g * ((params.Ps - p1) - (p1 - params.Patm))
+        m2 = m2 + g * ((params.Ps - p2) - (p2 - params.Patm))
     return m1, m2
+
+
+def _valve_effects(params: ParamsLike) -> np.ndarray:
+    """Per set: whether a valve effect (overlap, leakage, unequal gains) is on."""
+    return np.asarray((np.asarray(params.x_overlap) > 0.0) | (np.asarray(params.q_leak) > 0.0)
+                      | (np.asarray(params.flow_gain_ratio) != 1.0))
+
+
+def sliding_friction(v: np.ndarray | float, params: ParamsLike,
+                     mode: np.ndarray | float | None = None) -> np.ndarray:
+    """Coulomb and Stribeck friction of the sliding piston [N] (viscous ``b v`` not included).
+
+    ``F_f = (Fc + (Fs - Fc) exp(-(v / v_stribeck)^2)) d`` with the sliding direction
+    ``d = sign(v)`` (or ``mode``, see :func:`friction_mode`): it opposes the motion and falls
+    from the static force ``Fs`` at rest towards the Coulomb force ``Fc`` over about
+    ``v_stribeck`` [m/s]. 0 where ``d = 0`` and everywhere with friction off (``Fs = Fc = 0``).
+    """
+    v = np.asarray(v, dtype=np.float64)
+    d = np.sign(v) if mode is None else np.asarray(mode, dtype=np.float64)
+    w = v * (1.0 / np.asarray(params.v_stribeck, dtype=np.float64))
+    return np.asarray(d * (params.Fc + (params.Fs - params.Fc) * np.exp(-(w * w))))
+
+
+def _stop_velocity(pos: np.ndarray, vel: np.ndarray, params: ParamsLike) -> np.ndarray:
+    """Velocity with the part into an end stop removed (0 into a stop the piston rests on)."""
+    at_hi = pos >= params.x_stop
+    at_lo = pos <= -params.x_stop
+    return np.where(at_hi, np.minimum(vel, 0.0), np.where(at_lo, np.maximum(vel, 0.0), vel))
+
+
+def friction_mode(x: np.ndarray, fd: np.ndarray | float, params: ParamsLike) -> np.ndarray:
+    """Friction mode of state(s) ``x`` (Karnopp): -1 or +1 sliding direction, 0 stuck.
+
+    With the velocity ``v`` (end stops applied) and the applied force
+    ``F_app = A (P1 - P2) - fd`` [N]: outside the stick band, ``|v| > v_stick``, the mode is
+    ``sign(v)``; inside it the piston counts as at rest, 0 (stuck) while ``|F_app| <= Fs`` and
+    ``sign(F_app)`` (breakaway) beyond. 0 for sets without friction (``Fs = 0``).
+
+    Parameters
+    ----------
+    x : ndarray, shape (5,) or (B, 5)
+    fd : float or ndarray, shape (B,)
+        Disturbance force [N] (saturated to ``+-FD_MAX``).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    v_eff = _stop_velocity(x[..., X], x[..., V], params)
+    f_app = params.A * (x[..., P1] - x[..., P2]) - np.clip(fd, -FD_MAX, FD_MAX)
+    band = np.abs(v_eff) <= params.v_stick
+    mode = np.where(band, np.where(np.abs(f_app) <= params.Fs, 0.0, np.sign(f_app)),
+                    np.sign(v_eff))
+    return np.asarray(np.where(np.asarray(params.Fs) > 0.0, mode, 0.0))
 
 
 def chamber_volumes(x: np.ndarray | float, params: ParamsLike
@@ -157,7 +250,7 @@ def chamber_volumes(x: np.ndarray | float, params: ParamsLike
 
 
 def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
-        fd: np.ndarray | float = 0.0) -> np.ndarray:
+        fd: np.ndarray | float = 0.0, mode: np.ndarray | float | None = None) -> np.ndarray:
     """Time derivative of the state, corrected eqs (1)-(6) (numpy reference path).
 
     Parameters
@@ -173,21 +266,36 @@ def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
         One parameter set, or B sets (then ``x`` is (B, 5) or broadcasts).
     fd : float or ndarray, shape (B,)
         Disturbance force [N], opposing positive x; saturated to ``+-FD_MAX``.
+    mode : float or ndarray, shape (B,), optional
+        Friction mode held over an integration substep (:func:`friction_mode` of the state at
+        its start: -1, +1 sliding direction, 0 stuck); default: the mode of ``x`` itself. Used
+        only by sets with friction on.
 
     Returns
     -------
     ndarray, same shape as the broadcast state
-        ``[x', v', P1', P2', xv']``.
+        ``[x', v', P1', P2', xv']``. With friction on and the piston stuck (mode 0)
+        ``x' = v' = 0`` and the chambers see no volume change; sliding (mode ``d``),
+        ``v' = (A (P1 - P2) - fd - b v - F_f) / M`` with ``F_f`` of :func:`sliding_friction`.
     """
     x = np.asarray(x, dtype=np.float64)
     pos, vel, p1, p2, xv = (x[..., i] for i in range(N_STATE))
     x_stop = params.x_stop
     at_hi = pos >= x_stop
     at_lo = pos <= -x_stop
-    v_eff = np.where(at_hi, np.minimum(vel, 0.0), np.where(at_lo, np.maximum(vel, 0.0), vel))
+    v_eff = _stop_velocity(pos, vel, params)
     fd_c = np.clip(fd, -FD_MAX, FD_MAX)
     force = params.A * (p1 - p2) - params.b * v_eff - fd_c
     acc = force / params.M
+    fric = np.asarray(params.Fs) > 0.0
+    if np.any(fric):
+        # friction (eq 2): stuck (mode 0) or sliding in the direction of the mode
+        d = friction_mode(x, fd_c, params) if mode is None else np.asarray(mode, np.float64)
+        f_app = params.A * (p1 - p2) - fd_c
+        stuck = fric & (d == 0.0)
+        acc_f = (f_app - params.b * v_eff - sliding_friction(v_eff, params, d)) / params.M
+        acc = np.where(fric, np.where(stuck, 0.0, acc_f), acc)
+        v_eff = np.where(stuck, 0.0, v_eff)
     blocked = ((at_hi & (v_eff == 0.0) & (acc > 0.0))
                | (at_lo & (v_eff == 0.0) & (acc < 0.0)))
     acc = np.where(blocked, 0.0, acc)
@@ -229,6 +337,37 @@ def project(x: np.ndarray, params: ParamsLike) -> np.ndarray:
     return x
 
 
+def stick(x: np.ndarray, mode: np.ndarray | float, fd: np.ndarray | float,
+          params: ParamsLike) -> np.ndarray:
+    """Karnopp sticking after an integration substep (friction on, ``Fs > 0``).
+
+    The velocity is set to exactly 0 where friction holds the piston: the applied force
+    ``|A (P1 - P2) - fd| <= Fs`` and the velocity is inside the stick band ``|v| <= v_stick`` or
+    passed through rest during the substep (``v d < 0`` for the mode ``d`` held over it). With
+    ``x' = v' = 0`` of a stuck piston in :func:`rhs` the position then stays exactly constant
+    until ``|F_app|`` exceeds ``Fs``. Sets without friction are returned unchanged.
+
+    Parameters
+    ----------
+    x : ndarray, shape (5,) or (B, 5)
+        State after the substep (projected, :func:`project`).
+    mode : float or ndarray, shape (B,)
+        Friction mode held over the substep (:func:`friction_mode` at its start).
+    fd : float or ndarray, shape (B,)
+        Disturbance force held over the substep [N] (saturated to ``+-FD_MAX``).
+    """
+    fric = np.asarray(params.Fs) > 0.0
+    if not np.any(fric):
+        return np.asarray(x)
+    x = np.array(x, dtype=np.float64, copy=True)
+    vel = x[..., V]
+    f_app = params.A * (x[..., P1] - x[..., P2]) - np.clip(fd, -FD_MAX, FD_MAX)
+    caught = (np.abs(vel) <= params.v_stick) | (vel * mode < 0.0)
+    held = fric & caught & (np.abs(f_app) <= params.Fs)
+    x[..., V] = np.where(held, 0.0, vel)
+    return x
+
+
 def initial_state(params: ParamsLike, position: float | np.ndarray | None = None) -> np.ndarray:
     """State at rest, valve centred, both chambers at the null pressure ``P0``.
 
@@ -263,8 +402,24 @@ def flow_stiffness_bound(params: ParamsLike) -> np.ndarray:
     :func:`~pneu_plant_sim.flow.regularization_coefficients`); with the largest total opening of
     a chamber's two edges, ``kv u_max + 2 x_leak``, and the smallest volume ``V_dead``:
     ``gamma R T C1 Kf (kv u_max + 2 x_leak) a / (sqrt(T) V_dead)``. 2.63e4 1/s at nominal.
+    With valve effects the spool opening is ``max(1, flow_gain_ratio) kv u_max`` and the
+    laminar leak adds ``2 gamma R T G / V_dead`` (``G = q_leak / (Ps - Patm)``).
     """
     k = params.derived if isinstance(params, ParamArrays) else kernel_constants(params.as_dict())
     return np.asarray(k[:, K_GAMMA_R_T] * k[:, K_FLOW_COEFF]
-                      * (k[:, K_XV_MAX] + 2.0 * k[:, K_X_LEAK]) * k[:, K_REG_SLOPE]
-                      / k[:, K_V_DEAD])
+                      * (k[:, K_XV_MAX] * np.maximum(k[:, K_RETRACT_GAIN], 1.0)
+                         + 2.0 * k[:, K_X_LEAK]) * k[:, K_REG_SLOPE]
+                      / k[:, K_V_DEAD]
+                      + k[:, K_GAMMA_R_T] * 2.0 * k[:, K_LEAK_CONDUCTANCE] / k[:, K_V_DEAD])
+
+
+def friction_stiffness_bound(params: ParamsLike) -> np.ndarray:
+    """Upper bound of the friction eigenvalue ``|dv'/dv|`` of the Stribeck curve [1/s].
+
+    The slope of ``(Fs - Fc) exp(-(v / v_stribeck)^2)`` is largest at ``v = v_stribeck /
+    sqrt(2)``: ``sqrt(2) exp(-1/2) (Fs - Fc) / v_stribeck``; divided by ``M``. 0 with friction
+    off.
+    """
+    k = params.derived if isinstance(params, ParamArrays) else kernel_constants(params.as_dict())
+    return np.asarray(math.sqrt(2.0) * math.exp(-0.5) * k[:, K_STRIBECK_DROP]
+                      * k[:, K_INV_V_STRIBECK] * k[:, K_INV_MASS])

@@ -43,6 +43,16 @@ Omitted values, chosen once here (see ``README.md``, "Model and parameters"):
   see :func:`pneu_plant_sim.flow.flow_ratio_factor`.
 * ``x_leak = 0`` (ideal critical-centre valve, Table 1's Cp = 0 at null); a positive value opens
   every metering edge by ``x_leak`` [m] and makes the null pressure an attracting equilibrium.
+
+Optional effects of real servo-pneumatic axes, all off by default (the paper's plant; doc/model.md,
+section 'Optional plant effects'):
+
+* friction beside the viscous term ``b``: Coulomb ``Fc`` [N] and static ``Fs`` [N] friction with
+  a Stribeck curve of velocity ``v_stribeck`` [m/s], and the Karnopp stick band ``v_stick``
+  [m/s] (off while ``Fs = 0``);
+* valve: spool overlap ``x_overlap`` [m] (a dead band of ``x_overlap / kv`` [V] around 0 V),
+  laminar null leakage ``q_leak`` [kg/s] and the flow gain ratio ``flow_gain_ratio`` [-] of
+  retraction to extension (off at 0, 0 and 1).
 """
 
 from __future__ import annotations
@@ -63,9 +73,11 @@ from .kernel_constants import kernel_constants
 __all__ = [
     'CF_NOMINAL',
     'FIELD_NAMES',
+    'FRICTION_FIELDS',
     'PARAM_RANGES',
     'PARAM_UNITS',
     'UNCERTAIN',
+    'VALVE_EFFECT_FIELDS',
     'ParamArrays',
     'PlantParams',
     'corners',
@@ -113,6 +125,13 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     'x_init': (-2.0, 2.0),        # [m]
     'x_leak': (0.0, 1.0e-4),      # [m]
     'lin_width': (1.0e-4, 0.1),   # [-]
+    'Fc': (0.0, 5000.0),          # [N]
+    'Fs': (0.0, 5000.0),          # [N]
+    'v_stribeck': (1.0e-4, 1.0),  # [m/s]
+    'v_stick': (1.0e-6, 1.0e-2),  # [m/s]
+    'x_overlap': (0.0, 5.0e-3),   # [m]
+    'q_leak': (0.0, 1.0e-2),      # [kg/s]
+    'flow_gain_ratio': (0.25, 4.0),  # [-]
 }
 
 #: Unit of every field, for messages and ROS parameter descriptions.
@@ -120,8 +139,15 @@ PARAM_UNITS: dict[str, str] = {
     'M': 'kg', 'b': 'N s/m', 'A': 'm^2', 'R': 'J/(kg K)', 'T': 'K', 'gamma': '-', 'alpha': '-',
     'kv': 'm/V', 'tau_v': 's', 'Ps': 'Pa abs', 'Patm': 'Pa abs', 'u_max': 'V', 'Kf': 'm',
     'Pcr': '-', 'V10': 'm^3', 'V20': 'm^3', 'V_dead': 'm^3', 'x_stop': 'm', 'P0': 'Pa abs',
-    'x_init': 'm', 'x_leak': 'm', 'lin_width': '-',
+    'x_init': 'm', 'x_leak': 'm', 'lin_width': '-', 'Fc': 'N', 'Fs': 'N', 'v_stribeck': 'm/s',
+    'v_stick': 'm/s', 'x_overlap': 'm', 'q_leak': 'kg/s', 'flow_gain_ratio': '-',
 }
+
+#: Fields of the optional friction effect (off while ``Fs = 0``).
+FRICTION_FIELDS: tuple[str, ...] = ('Fc', 'Fs', 'v_stribeck', 'v_stick')
+#: Fields of the optional valve effects (off at ``x_overlap = q_leak = 0``,
+#: ``flow_gain_ratio = 1``).
+VALVE_EFFECT_FIELDS: tuple[str, ...] = ('x_overlap', 'q_leak', 'flow_gain_ratio')
 
 
 @dataclass(frozen=True)
@@ -172,6 +198,26 @@ class PlantParams:
         Leakage opening of every metering edge [m] (0: ideal critical centre).
     lin_width : float
         Width of the linear region of eq (6) near Pd/Pu = 1 [-] (0.01).
+    Fc : float
+        Coulomb friction force [N] of the sliding piston (0: off). Sliding friction
+        ``(Fc + (Fs - Fc) exp(-(v/v_stribeck)^2)) sign(v)`` beside ``b v`` in eq (2).
+    Fs : float
+        Static (breakaway) friction force [N], ``Fs >= Fc`` (0: no friction at all). While
+        ``|v| <= v_stick`` and the applied force ``|A (P1 - P2) - fd| <= Fs`` the piston sticks.
+    v_stribeck : float
+        Stribeck velocity [m/s]: the friction falls from ``Fs`` towards ``Fc`` over about this
+        speed (default 0.02; used only with friction on).
+    v_stick : float
+        Half-width of the Karnopp stick band [m/s], below ``v_stribeck`` (default 1e-4; used
+        only with friction on).
+    x_overlap : float
+        Spool overlap [m]: each metering edge opens only when the spool travels beyond
+        ``x_overlap``, a dead band of ``+-x_overlap / kv`` [V] around 0 V (0: critical centre).
+    q_leak : float
+        Null leakage [kg/s]: laminar clearance flow across the closed metering edges; the
+        valve's total supply-to-exhaust flow with both working ports blocked (0: none).
+    flow_gain_ratio : float
+        Flow gain of retraction (xv < 0) over that of extension (xv > 0) [-] (1: symmetric).
     """
 
     M: float = 1.91
@@ -196,6 +242,23 @@ class PlantParams:
     x_init: float = 0.0
     x_leak: float = 0.0
     lin_width: float = LIN_WIDTH
+    Fc: float = 0.0
+    Fs: float = 0.0
+    v_stribeck: float = 0.02
+    v_stick: float = 1.0e-4
+    x_overlap: float = 0.0
+    q_leak: float = 0.0
+    flow_gain_ratio: float = 1.0
+
+    @property
+    def friction(self) -> bool:
+        """Whether the Coulomb/static friction effect is on (``Fs > 0``)."""
+        return self.Fs > 0.0
+
+    @property
+    def valve_effects(self) -> bool:
+        """Whether any valve effect is on (overlap, null leakage, unequal flow gains)."""
+        return self.x_overlap > 0.0 or self.q_leak > 0.0 or self.flow_gain_ratio != 1.0
 
     @classmethod
     def nominal(cls) -> 'PlantParams':
@@ -250,6 +313,18 @@ class PlantParams:
             raise PlantError(
                 f'V_dead = {self.V_dead!r} must be below V10 = {self.V10!r} and '
                 f'V20 = {self.V20!r} [m^3]')
+        if self.Fs < self.Fc:
+            raise PlantError(
+                f'Fs = {self.Fs!r} must not be below Fc = {self.Fc!r} [N] (static friction is '
+                'at least the Coulomb friction)')
+        if self.v_stick >= self.v_stribeck:
+            raise PlantError(
+                f'v_stick = {self.v_stick!r} must be below v_stribeck = {self.v_stribeck!r} '
+                '[m/s]')
+        if self.x_overlap >= self.kv * self.u_max:
+            raise PlantError(
+                f'x_overlap = {self.x_overlap!r} must be below the spool stroke kv u_max = '
+                f'{self.kv * self.u_max!r} [m]')
         return self
 
 
@@ -360,6 +435,13 @@ class ParamArrays:
     x_init: np.ndarray
     x_leak: np.ndarray
     lin_width: np.ndarray
+    Fc: np.ndarray
+    Fs: np.ndarray
+    v_stribeck: np.ndarray
+    v_stick: np.ndarray
+    x_overlap: np.ndarray
+    q_leak: np.ndarray
+    flow_gain_ratio: np.ndarray
     derived: np.ndarray = field(init=False, repr=False, compare=False)
     derived_t: np.ndarray = field(init=False, repr=False, compare=False)
 

@@ -2,13 +2,14 @@
 
 import math
 
+import control
 import numpy as np
 import pytest
 
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.linear import (
     OperatingPoint, flow_coefficients, freqresp, jacobian, margins, operating_point, plant_tf,
-    poles, spring_mode, ss_freqresp, transfer_functions)
+    poles, spring_mode, ss_freqresp, stability_margins, transfer_functions)
 from pneu_plant_sim.params import PlantParams, corners
 
 NOM = PlantParams.nominal()
@@ -156,3 +157,121 @@ def test_margins_reject_bad_polynomials():
         margins([0.0], [1.0, 1.0])
     with pytest.raises(PlantError, match=r'need finite'):
         margins([1.0], [1.0, math.nan])
+
+
+def _grid_crossings(num, den):
+    """Brute-force reference, independent of python-control: ``L(j w)`` by numpy's polyval on
+    2e5 log-spaced points over 1e-3..1e6 rad/s; every gain crossover (sign change of
+    ``log |L|``) and phase crossover (sign change of ``Im L`` with ``Re L < 0``), linearly
+    interpolated. Returns ``(gain crossovers, their phase margins [deg], phase crossovers,
+    their gain margins)``."""
+    w = np.logspace(-3, 6, 200_001)
+    resp = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    lm, im = np.log(np.abs(resp)), resp.imag
+
+    def at(f, i):
+        return w[i] - f[i] * (w[i + 1] - w[i]) / (f[i + 1] - f[i])
+
+    wgc = np.array([at(lm, i) for i in np.nonzero(np.sign(lm[:-1]) != np.sign(lm[1:]))[0]])
+    wpc = np.array([at(im, i) for i in np.nonzero(np.sign(im[:-1]) != np.sign(im[1:]))[0]
+                    if resp[i].real < 0.0])
+    lg = np.polyval(num, 1j * wgc) / np.polyval(den, 1j * wgc)
+    lp = np.polyval(num, 1j * wpc) / np.polyval(den, 1j * wpc)
+    pm = np.remainder(np.degrees(np.angle(lg)), 360.0) - 180.0
+    return wgc, pm, wpc, 1.0 / np.abs(lp)
+
+
+def test_phase_and_delay_margin_of_an_integrator_with_a_lag():
+    """L = K / (s (tau s + 1)): w_gc^2 = (sqrt(1 + 4 K^2 tau^2) - 1) / (2 tau^2),
+    PM = 90 deg - atan(tau w_gc), DM = PM [rad] / w_gc, no phase crossover (GM inf)."""
+    for k, tau in ((5.0, 0.1), (1.0, 1.0), (200.0, 4.2e-3)):
+        m = stability_margins([k], [tau, 1.0, 0.0])
+        wgc = math.sqrt((math.sqrt(1.0 + 4.0 * k * k * tau * tau) - 1.0) / (2.0 * tau * tau))
+        pm = 90.0 - math.degrees(math.atan(tau * wgc))
+        assert m.gain_crossover_rad_s == pytest.approx(wgc, rel=1e-10)
+        assert m.phase_margin_deg == pytest.approx(pm, abs=1e-9)
+        assert m.delay_margin_s == pytest.approx(math.radians(pm) / wgc, rel=1e-10)
+        assert m.delay_crossover_rad_s == m.gain_crossover_rad_s
+        assert m.gain_margin == math.inf and m.gain_margin_db == math.inf
+        assert math.isnan(m.phase_crossover_rad_s)
+
+
+def test_delay_margin_of_a_pure_integrator_loop():
+    """L = wc / s crosses 0 dB at wc with PM 90 deg: DM = pi / (2 wc)."""
+    m = stability_margins([25.0], [1.0, 0.0])
+    assert m.phase_margin_deg == pytest.approx(90.0, abs=1e-12)
+    assert m.delay_margin_s == pytest.approx(math.pi / 50.0, rel=1e-12)
+
+
+def _with_delay(num, den, delay_s, order=8):
+    """``L(s) e^(-s delay_s)`` with the delay as an order-``order`` Pade approximant."""
+    pn, pd = control.pade(delay_s, order)
+    return np.polymul(num, pn), np.polymul(den, pd)
+
+
+@pytest.mark.parametrize('num, den', [
+    ([2.0], [1.0, 3.0, 2.0, 0.0]),                       # 2 / (s (s+1) (s+2))
+    ([5.0], [0.1, 1.0, 0.0]),                            # 5 / (s (0.1 s + 1))
+    (np.polymul([0.5, 40.0], plant_tf(NOM, operating_point(NOM))[0]),
+     plant_tf(NOM, operating_point(NOM))[1]),            # PD on the nominal plant
+], ids=['third-order', 'integrator-lag', 'pd-on-plant'])
+def test_a_delay_equal_to_the_delay_margin_brings_the_phase_margin_to_zero(num, den):
+    """With a Pade delay of the computed delay margin in the loop, the phase margin is 0 (to
+    1e-6 deg) at the same gain crossover, and the closed loop has a pole on the imaginary
+    axis: 2 % less delay leaves it stable, 2 % more makes it unstable."""
+    m = stability_margins(num, den)
+    assert 0.0 < m.delay_margin_s < math.inf
+    dn, dd = _with_delay(num, den, m.delay_margin_s)
+    md = stability_margins(dn, dd)
+    assert md.phase_margin_deg == pytest.approx(0.0, abs=1e-6)
+    assert md.gain_crossover_rad_s == pytest.approx(m.gain_crossover_rad_s, rel=1e-9)
+    for factor, stable in ((0.98, True), (1.02, False)):
+        dn, dd = _with_delay(num, den, factor * m.delay_margin_s)
+        cl = np.roots(np.polyadd(dd, dn))
+        assert bool(np.all(cl.real < 0.0)) is stable, (factor, np.max(cl.real))
+
+
+def test_delay_margin_is_the_smallest_over_every_gain_crossover():
+    """A lightly damped resonance above the first crossover crosses 0 dB three times; the delay
+    margin is the smallest ``PM_i / w_i``, here not at the crossover of the smallest PM; every
+    crossover agrees with the brute-force grid."""
+    num, den = [100.0], np.polymul([1.0, 0.0], [1.0, 0.4, 100.0])   # 100 / (s (s^2 + .4 s + 100))
+    m = stability_margins(num, den)
+    wgc, pm, wpc, gm = _grid_crossings(num, den)
+    assert wgc.size == 3
+    delays = np.radians(np.remainder(pm, 360.0)) / wgc
+    assert m.delay_margin_s == pytest.approx(float(np.min(delays)), rel=1e-4)
+    assert m.phase_margin_deg == pytest.approx(float(np.min(pm)), abs=1e-3)
+    assert m.gain_margin == pytest.approx(float(np.min(gm)), rel=1e-4)
+    assert m.delay_crossover_rad_s != m.gain_crossover_rad_s
+
+
+def _loops():
+    """PD loops (with a 1 ms Pade half-period delay) at nominal and at every corner."""
+    out = []
+    for name, p in [('nominal', NOM)] + corners():
+        ng, dg = plant_tf(p, operating_point(p))
+        for kp, kd in ((15.0, 0.2), (40.0, 0.5), (60.0, 1.2)):
+            out.append((f'{name} kp={kp}', np.polymul(np.polymul([kd, kp], ng), [-2.5e-4, 1.0]),
+                        np.polymul(dg, [2.5e-4, 1.0])))
+    return out
+
+
+def test_python_control_margins_agree_with_a_dense_grid_on_the_plant_loops():
+    """On 99 PD loops of the plant (nominal and the 32 corners, stable and unstable gains),
+    python-control's crossovers and margins equal a brute-force grid search to 1e-4: the
+    polynomial method is accurate for these loops, so no hand-written search is kept."""
+    for name, num, den in _loops():
+        m = stability_margins(num, den)
+        wgc, pm, wpc, gm = _grid_crossings(num, den)
+        assert wgc.size >= 1 and wpc.size >= 1, name
+        assert m.phase_margin_deg == pytest.approx(float(np.min(pm)), abs=1e-3), name
+        assert m.gain_margin == pytest.approx(float(np.min(gm)), rel=1e-4), name
+        delays = np.radians(np.remainder(pm, 360.0)) / wgc
+        assert m.delay_margin_s == pytest.approx(float(np.min(delays)), rel=1e-4), name
+
+
+def test_gain_margin_in_db():
+    """``gain_margin_db`` is 20 log10 of the gain margin (3 -> 9.54 dB)."""
+    m = stability_margins([2.0], [1.0, 3.0, 2.0, 0.0])
+    assert m.gain_margin_db == pytest.approx(20.0 * math.log10(3.0), rel=1e-12)

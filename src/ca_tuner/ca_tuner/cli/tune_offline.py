@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.methods import METHODS
 from ca_tuner.scoring.cost import MODES, CostWeights
 from ca_tuner.tuning.offline import RUN_KEYS, run_offline
 
@@ -25,14 +26,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='tune_offline',
         description='Tune the IT2-FLC (or t1 / pid baseline) gains offline with the cultural '
-                    'algorithm against the plant core (batched closed loop, no ROS).')
+                    'algorithm (or DE, random search, CMA-ES, Bayesian optimization) against '
+                    'the plant core (batched closed loop, no ROS).')
     p.add_argument('--out', default='out/tune', help='output folder (default: %(default)s)')
     p.add_argument('--controller-type', choices=('it2', 't1', 'pid'), default=None,
                    help='controller type (default: the base params, else it2)')
     p.add_argument('--mode', choices=MODES, default='nominal',
                    help='nominal plant, or worst / mean over the 32 Table 1 corners')
-    p.add_argument('--population', type=int, default=20, help='CA population (Table 3: 20)')
-    p.add_argument('--iterations', type=int, default=50, help='CA generations (Table 3: 50)')
+    p.add_argument('--method', choices=METHODS, default='ca',
+                   help='optimizer: ca (cultural algorithm, default), de (scipy differential '
+                        'evolution), random (random search), cmaes (CMA-ES), bo (Bayesian '
+                        'optimization, TPE); the same budget population x (iterations + 1)')
+    p.add_argument('--population', type=int, default=20,
+                   help='candidates per generation (CA population, Table 3: 20)')
+    p.add_argument('--iterations', type=int, default=50,
+                   help='generations after the first (Table 3: 50)')
     p.add_argument('--alpha', type=float, default=0.3, help='CA step scale (Table 3: 0.3)')
     p.add_argument('--beta', type=float, default=0.5,
                    help='CA probability of situational influence (Table 3: 0.5)')

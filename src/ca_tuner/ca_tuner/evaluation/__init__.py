@@ -14,8 +14,8 @@ from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from ca_tuner.evaluation.common import Budget, PAPER_TABLE5
-    from ca_tuner.evaluation.analysis import (bang_bang_limit, disturbance_recovery,
-                                              linearize_controller, loop_tf)
+    from ca_tuner.evaluation.analysis import bang_bang_limit, disturbance_recovery
+    from ca_tuner.scoring.margins import linearize_controller, loop_tf
     from ca_tuner.evaluation.report import run_evaluation
 
 _EXPORTS = {
@@ -23,8 +23,8 @@ _EXPORTS = {
     'PAPER_TABLE5': 'ca_tuner.evaluation.common',
     'bang_bang_limit': 'ca_tuner.evaluation.analysis',
     'disturbance_recovery': 'ca_tuner.evaluation.analysis',
-    'linearize_controller': 'ca_tuner.evaluation.analysis',
-    'loop_tf': 'ca_tuner.evaluation.analysis',
+    'linearize_controller': 'ca_tuner.scoring.margins',
+    'loop_tf': 'ca_tuner.scoring.margins',
     'run_evaluation': 'ca_tuner.evaluation.report',
 }
 

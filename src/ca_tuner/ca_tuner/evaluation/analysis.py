@@ -1,27 +1,27 @@
 """Analysis for the ``evaluate`` report without tuning: disturbance recovery of a trace, the
 physical limit (minimum-time zero-overshoot bang-bang move, section 8) and the linear analysis
-of the loops (poles, gain and phase margins, section 9).
+of the loops (poles, gain, phase and delay margins, section 9; the loop itself is
+:func:`ca_tuner.scoring.margins.loop_tf`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from scipy import optimize as sopt
 
 from ca_tuner.evaluation.common import Array
+from ca_tuner.scoring.margins import loop_tf
 from ca_tuner.scoring.metrics import step_metrics
 from it2flc_controller import ControllerConfig
-from it2flc_controller import control_surface
 from pneu_plant_sim.integrate import simulate
-from pneu_plant_sim.linear import margins, operating_point, plant_tf
+from pneu_plant_sim.linear import stability_margins
 from pneu_plant_sim.model import V, X
 from pneu_plant_sim.params import PlantParams
 
-__all__ = ['bang_bang_limit', 'disturbance_recovery', 'linear_record', 'linearize_controller',
-           'loop_tf']
+__all__ = ['bang_bang_limit', 'disturbance_recovery', 'linear_record']
 
 
 # ----------------------------------------------------------------- disturbance recovery
@@ -179,64 +179,26 @@ def bang_bang_limit(params: PlantParams, step_m: float, *, n_switch: int = 2,
 
 
 # ------------------------------------------------------------------------ linear analysis
-def linearize_controller(config: ControllerConfig, h_e_m: float = 1.0e-6,
-                         h_de_m_s: float = 1.0e-5) -> tuple[float, float]:
-    """Small-signal slopes of the static control surface at the origin.
-
-    Central differences of :func:`it2flc_controller.surface.control_surface`:
-    ``du/de`` [V/m] and ``du/d(de)`` [V s/m] at ``e = de = 0`` (for ``'pid'`` exactly
-    ``Ka Kp`` and ``Ka Kd``).
-    """
-    ue = control_surface(config, [-h_e_m, h_e_m], [0.0])[:, 0]
-    ud = control_surface(config, [0.0], [-h_de_m_s, h_de_m_s])[0, :]
-    return float((ue[1] - ue[0]) / (2 * h_e_m)), float((ud[1] - ud[0]) / (2 * h_de_m_s))
-
-
-def loop_tf(config: ControllerConfig, params: PlantParams, dt_s: float = 1.0e-3
-            ) -> tuple[Array, Array, dict[str, float]]:
-    """Open loop ``L(s)``, broken at the valve input, of the linearized controller and plant.
-
-    ``L = [k_e + k_de s / (tau_d s + 1) + Ka Ki / s + k_pf tau_w s / (tau_w s + 1) (M s^2 + b s)]
-    G(s) P(s)`` with ``k_e, k_de`` from :func:`linearize_controller` (the integral term only
-    for ``'pid'``), the pressure term from eq (2) (``A (P1 - P2) = M x'' + b x'`` without a
-    load), ``G`` the voltage-to-position TF of :func:`pneu_plant_sim.linear.plant_tf` at the
-    plant's operating position and ``P = (1 - s dt/4) / (1 + s dt/4)`` the first-order Pade
-    approximant of the zero-order hold's half-period delay.
+def linear_record(config: ControllerConfig, params: PlantParams) -> dict[str, Any]:
+    """Report record of the loop of :func:`ca_tuner.scoring.margins.loop_tf` on ``params``.
 
     Returns
     -------
-    num, den : ndarray
-        Polynomials of ``L`` (highest power first).
-    info : dict
-        ``du_de_v_per_m``, ``du_dde_v_s_per_m``.
+    dict
+        The controller slopes, ``gain_margin`` [-] and ``gain_margin_db`` [dB],
+        ``phase_margin_deg`` [deg], ``delay_margin_s`` [s], ``gain_crossover_rad_s`` and
+        ``phase_crossover_rad_s`` [rad/s] (:func:`pneu_plant_sim.linear.stability_margins`),
+        ``closed_loop_stable``, ``closed_loop_poles_rad_s`` (``[re, im]``, slowest first) and
+        ``slowest_pole_real_rad_s``.
     """
-    k_e, k_de = linearize_controller(config)
-    ng, dg = plant_tf(params, operating_point(params))
-    den_c = np.polymul([config.tau_d, 1.0], [config.tau_w, 1.0])
-    num_c = np.polymul([k_e], den_c)
-    num_c = np.polyadd(num_c, np.polymul([k_de, 0.0], [config.tau_w, 1.0]))
-    if config.k_pf > 0.0:
-        pf = np.polymul([config.k_pf * config.tau_w, 0.0], [params.M, params.b, 0.0])
-        num_c = np.polyadd(num_c, np.polymul(pf, [config.tau_d, 1.0]))
-    if config.controller_type == 'pid' and config.ki > 0.0:
-        num_c = np.polyadd(np.polymul(num_c, [1.0, 0.0]),
-                           np.polymul([config.ka * config.ki], den_c))
-        den_c = np.polymul(den_c, [1.0, 0.0])
-    pade_n, pade_d = [-dt_s / 4.0, 1.0], [dt_s / 4.0, 1.0]
-    num = cast(Array, np.polymul(np.polymul(num_c, ng), pade_n))  # numpy: floating[Any]
-    den = cast(Array, np.polymul(np.polymul(den_c, dg), pade_d))
-    return np.trim_zeros(num, 'f'), np.trim_zeros(den, 'f'), {'du_de_v_per_m': k_e,
-                                                              'du_dde_v_s_per_m': k_de}
-
-
-def linear_record(config: ControllerConfig, params: PlantParams) -> dict[str, Any]:
     num, den, info = loop_tf(config, params)
-    gm, pm, wgc, wpc = margins(num, den)
+    m = stability_margins(num, den)
     cl = np.roots(np.polyadd(den, num))
     cl = cl[np.argsort(-cl.real)]
-    return {**info, 'gain_margin': gm,
-            'gain_margin_db': 20 * math.log10(gm) if math.isfinite(gm) and gm > 0 else gm,
-            'phase_margin_deg': pm, 'gain_crossover_rad_s': wgc,
-            'phase_crossover_rad_s': wpc, 'closed_loop_stable': bool(np.all(cl.real < 0)),
+    return {**info, 'gain_margin': m.gain_margin, 'gain_margin_db': m.gain_margin_db,
+            'phase_margin_deg': m.phase_margin_deg, 'delay_margin_s': m.delay_margin_s,
+            'gain_crossover_rad_s': m.gain_crossover_rad_s,
+            'phase_crossover_rad_s': m.phase_crossover_rad_s,
+            'closed_loop_stable': bool(np.all(cl.real < 0)),
             'closed_loop_poles_rad_s': [[float(p.real), float(p.imag)] for p in cl],
             'slowest_pole_real_rad_s': float(cl[0].real)}

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ca_tuner.errors import TunerError
-from ca_tuner.evaluation.analysis import disturbance_recovery, linear_record, loop_tf
+from ca_tuner.evaluation.analysis import disturbance_recovery, linear_record
 from ca_tuner.evaluation.common import (
     DISTURBANCE_FRACTION,
     PAPER_TABLE5,
@@ -37,12 +37,13 @@ from ca_tuner.optim.ca import CulturalAlgorithm
 from ca_tuner.scoring.closed_loop import ClosedLoopResult
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.cost import CostWeights, Mode, make_cost
+from ca_tuner.scoring.margins import margins_at_plants
 from ca_tuner.scoring.metrics import tracking_metrics
 from ca_tuner.tuning.offline import offline_space
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.integrate import simulate
-from pneu_plant_sim.linear import margins, operating_point, plant_tf, poles, spring_mode
+from pneu_plant_sim.linear import operating_point, plant_tf, poles, spring_mode
 from pneu_plant_sim.model import V, X
 from pneu_plant_sim.params import PlantParams, corners, sample
 
@@ -278,7 +279,8 @@ def run_variation(configs: dict[str, ControllerConfig], budget: Budget, seed: in
 
 
 def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams) -> dict[str, Any]:
-    """Section 9: linearized loop at nominal, and the smallest margins over the corners."""
+    """Section 9: linearized loop at nominal, and the smallest gain, phase and delay margins
+    over the corners (:func:`ca_tuner.scoring.margins.margins_at_plants`)."""
     op = operating_point(nominal)
     out: dict[str, Any] = {'plant_poles_rad_s': [[float(p.real), float(p.imag)]
                                                  for p in poles(nominal, op)],
@@ -287,17 +289,12 @@ def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams) -> di
     cs = corners()
     for key, cfg in configs.items():
         rec = linear_record(cfg, nominal)
-        gms, pms, unstable = [], [], 0
-        for _, p in cs:
-            num, den, _ = loop_tf(cfg, p)
-            gm, pm, _, _ = margins(num, den)
-            gms.append(gm)
-            pms.append(pm)
-            cl = np.roots(np.polyadd(den, num))
-            unstable += int(np.any(cl.real >= 0))
-        rec['corners_min_gain_margin'] = float(min(gms))
-        rec['corners_min_phase_margin_deg'] = float(min(pms))
-        rec['corners_unstable'] = unstable
+        at = [m for _, m in margins_at_plants(cfg, cs)]
+        rec['corners_min_gain_margin'] = float(min(10.0 ** (m.gain_margin_db / 20.0)
+                                                   for m in at))
+        rec['corners_min_phase_margin_deg'] = float(min(m.phase_margin_deg for m in at))
+        rec['corners_min_delay_margin_s'] = float(min(m.delay_margin_s for m in at))
+        rec['corners_unstable'] = sum(not m.closed_loop_stable for m in at)
         out['controllers'][key] = rec
     return out
 

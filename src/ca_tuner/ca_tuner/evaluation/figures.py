@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ca_tuner.evaluation.analysis import loop_tf
+from ca_tuner.scoring.margins import loop_tf
 from ca_tuner.evaluation.common import (
     COLORS,
     PRIMARY,

@@ -248,7 +248,8 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     add(f'Plant poles (nominal, mid-stroke) [rad/s]: {pp}. The fuzzy controllers are '
         'linearized at the origin by the slopes of their control surface (du/de, du/d(de)), '
         'the pressure feedback through eq (2) (A (P1 - P2) = M x\'\' + b x\'), the 1 ms '
-        'zero-order hold as a Pade(1) half-period delay; loop broken at the valve input. '
+        'zero-order hold as a Pade(1) half-period delay; loop broken at the valve input. DM is '
+        'the extra loop delay at which a closed-loop pole reaches the imaginary axis. '
         'Small-signal only: a 0.1 m step drives the fuzzy surfaces far from the origin.\n')
     rows = []
     for key in order:
@@ -256,15 +257,18 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
         slow = c['closed_loop_poles_rad_s'][0]
         rows.append([f'`{key}`', fmt(c['du_de_v_per_m'], 4), fmt(c['du_dde_v_s_per_m'], 4),
                      fmt(c['gain_margin_db']), fmt(c['phase_margin_deg']),
+                     fmt(c.get('delay_margin_s'), scale=1e3),
                      fmt(c['gain_crossover_rad_s']), f'{slow[0]:.4g}{slow[1]:+.4g}j',
                      'yes' if c['closed_loop_stable'] else 'NO',
                      fmt(20 * math.log10(c['corners_min_gain_margin'])
                           if 0 < to_float(c['corners_min_gain_margin']) < math.inf
                           else c['corners_min_gain_margin']),
-                     fmt(c['corners_min_phase_margin_deg']), str(c['corners_unstable'])])
+                     fmt(c['corners_min_phase_margin_deg']),
+                     fmt(c.get('corners_min_delay_margin_s'), scale=1e3),
+                     str(c['corners_unstable'])])
     add(_table(['controller', 'du/de [V/m]', 'du/dde [V s/m]', 'GM [dB]', 'PM [deg]',
-                'w_gc [rad/s]', 'slowest CL pole', 'stable', 'corners min GM [dB]',
-                'corners min PM [deg]', 'corners unstable'], rows))
+                'DM [ms]', 'w_gc [rad/s]', 'slowest CL pole', 'stable', 'corners min GM [dB]',
+                'corners min PM [deg]', 'corners min DM [ms]', 'corners unstable'], rows))
     add('![bode](bode.png)\n\n![surface](surface.png)\n')
 
     # notes

@@ -1,5 +1,6 @@
 """The optimizer layer: search space, the cultural algorithm (solver, belief space, checkpoint
-encoding) and the DE / random-search baselines. No ROS, no plant.
+encoding), the DE / random-search baselines, CMA-ES and Bayesian optimization, all behind one
+ask/tell interface (:mod:`ca_tuner.optim.methods`). No ROS, no plant.
 
 The public names are re-exported here and imported on first use (PEP 562,
 :mod:`pneu_util.lazy`), so that importing
@@ -16,10 +17,21 @@ if TYPE_CHECKING:
     from ca_tuner.optim.space import (DEFAULT_IT2FLC_BOUNDS, SearchSpace, Variable,
                                       default_it2flc_space)
     from ca_tuner.optim.ca import PENALTY_COST, STATE_VERSION, CulturalAlgorithm, optimize
-    from ca_tuner.optim.baselines import de_search, random_search
+    from ca_tuner.optim.baselines import (DifferentialEvolution, RandomSearch, de_search,
+                                          random_search)
+    from ca_tuner.optim.bo import BayesianOptimization
+    from ca_tuner.optim.cma import CMAES
+    from ca_tuner.optim.methods import METHODS, make_solver, solver_from_state
 
 _EXPORTS = {
+    'BayesianOptimization': 'ca_tuner.optim.bo',
+    'CMAES': 'ca_tuner.optim.cma',
     'CulturalAlgorithm': 'ca_tuner.optim.ca',
+    'DifferentialEvolution': 'ca_tuner.optim.baselines',
+    'METHODS': 'ca_tuner.optim.methods',
+    'RandomSearch': 'ca_tuner.optim.baselines',
+    'make_solver': 'ca_tuner.optim.methods',
+    'solver_from_state': 'ca_tuner.optim.methods',
     'DEFAULT_IT2FLC_BOUNDS': 'ca_tuner.optim.space',
     'PENALTY_COST': 'ca_tuner.optim.ca',
     'STATE_VERSION': 'ca_tuner.optim.ca',
@@ -31,8 +43,9 @@ _EXPORTS = {
     'random_search': 'ca_tuner.optim.baselines',
 }
 
-__all__ = ['CulturalAlgorithm', 'DEFAULT_IT2FLC_BOUNDS', 'PENALTY_COST', 'STATE_VERSION',
-           'SearchSpace', 'Variable', 'de_search', 'default_it2flc_space', 'optimize',
-           'random_search']
+__all__ = ['CMAES', 'METHODS', 'BayesianOptimization', 'CulturalAlgorithm',
+           'DEFAULT_IT2FLC_BOUNDS', 'DifferentialEvolution', 'PENALTY_COST', 'RandomSearch',
+           'STATE_VERSION', 'SearchSpace', 'Variable', 'de_search', 'default_it2flc_space',
+           'make_solver', 'optimize', 'random_search', 'solver_from_state']
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

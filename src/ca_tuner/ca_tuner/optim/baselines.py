@@ -1,5 +1,8 @@
 """Baselines with the cultural algorithm's result record and batched cost function: uniform
-random search and ``scipy.optimize.differential_evolution`` (vectorized, equal budget).
+random search and ``scipy.optimize.differential_evolution`` (vectorized, equal budget), as
+functions (:func:`random_search`, :func:`de_search`) and as ask/tell solvers with checkpoints
+(:class:`RandomSearch`, :class:`DifferentialEvolution`, the ``random`` and ``de`` methods of
+:mod:`ca_tuner.optim.methods`), which give the functions' results bit for bit.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from ca_tuner.optim.common import (
     make_result,
     to_rng,
 )
+from ca_tuner.optim.checkpoint import rng_from_state
+from ca_tuner.optim.solver import BatchSolver
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
 
-__all__ = ['de_search', 'random_search']
+__all__ = ['DifferentialEvolution', 'RandomSearch', 'de_search', 'random_search']
 
 
 def random_search(
@@ -82,7 +87,8 @@ def de_search(
     """Baseline: ``scipy.optimize.differential_evolution``, vectorized, with a budget.
 
     The DE population is ``population`` rounded down to a multiple of n (at least 5 n is
-    not required; at least n); with ``N`` individuals, DE runs ``n_evals // N - 1``
+    not required; at least n, and at least 5 as scipy takes no fewer); with ``N`` individuals,
+    DE runs ``n_evals // N - 1``
     generations, so it uses ``N * (n_evals // N)`` <= n_evals evaluations (no polishing,
     convergence tolerance 0 so it never stops early). ``history`` holds the best cost after
     the initial population and after each generation.
@@ -105,13 +111,7 @@ def de_search(
 
     n_evals = check_int('n_evals', n_evals, 1)
     population = check_int('population', population, 1)
-    multiplier = max(1, population // space.n)
-    pop_n = multiplier * space.n
-    generations = n_evals // pop_n - 1
-    if generations < 1:
-        msg = (f'n_evals={n_evals!r} too small for a DE population of {pop_n} '
-               f'(needs >= {2 * pop_n})')
-        raise TunerError(msg)
+    multiplier, generations = _de_sizes(space, n_evals, population)
     gen = to_rng(rng)
     counter: dict[str, Any] = {'nfev': 0, 'n_bad': 0, 'best_f': math.inf, 'best_x': None}
     history: list[float] = []
@@ -137,3 +137,139 @@ def de_search(
         message += f'; {counter["n_bad"]} non-finite cost(s) replaced by PENALTY_COST'
     return make_result(space, counter['best_x'], counter['best_f'], len(history) - 1,
                         counter['nfev'], message, history)
+
+
+def _de_sizes(space: SearchSpace, n_evals: int, population: int) -> tuple[int, int]:
+    """scipy's popsize multiplier and the DE generations for a budget (see de_search); scipy
+    takes at least 5 individuals."""
+    multiplier = max(1, population // space.n)
+    pop_n = max(5, multiplier * space.n)
+    generations = n_evals // pop_n - 1
+    if generations < 1:
+        msg = (f'n_evals={n_evals!r} too small for a DE population of {pop_n} '
+               f'(needs >= {2 * pop_n})')
+        raise TunerError(msg)
+    return multiplier, generations
+
+
+# ------------------------------------------------------------------------ ask/tell solvers
+class RandomSearch(BatchSolver):
+    """Uniform random sampling of the internal box, ask/tell (method ``random``).
+
+    ``iterations + 1`` batches of ``population`` points (the rows of ``x0`` replace the first
+    points of the first batch). With the same seed and no x0 the result equals
+    ``random_search(fun, space, population * (iterations + 1), rng, batch_size=population)``.
+    Checkpoint: replayed (:mod:`ca_tuner.optim.solver`); a replay only redraws the points.
+    """
+
+    method = 'random'
+
+    def _propose(self) -> NDArray[np.float64]:
+        z = self._lo + (self._hi - self._lo) * self._gen.random((self._p, self._space.n))
+        if not self._told and self._x0 is not None:
+            z[: self._x0.shape[0]] = self._x0
+        return z
+
+    def _finished(self) -> str | None:
+        if len(self._told) >= self._iterations + 1:
+            return f'evaluation budget ({self._p * (self._iterations + 1)}) used'
+        return None
+
+
+class _Asked(Exception):
+    """Raised out of scipy's DE when it asks for the costs of a batch not told yet."""
+
+    def __init__(self, z: NDArray[np.float64]) -> None:
+        super().__init__('batch asked')
+        self.z = z
+
+
+class DifferentialEvolution(BatchSolver):
+    """``scipy.optimize.differential_evolution`` as an ask/tell solver (method ``de``).
+
+    The settings of :func:`de_search` with the budget ``population * (iterations + 1)``: a DE
+    population of ``N = max(5, max(1, population // n) * n)`` individuals, ``budget // N - 1``
+    generations (``max_batches`` = ``budget // N`` batches of N), vectorized, deferred
+    updating, no polishing, tolerance 0 (it stops early only once its population has fully
+    converged); x0 (one row) is the first individual. With the same seed the result equals
+    ``de_search(fun, space, budget, rng, population=population)``.
+
+    scipy's DE calls the cost function itself, so every ``ask`` runs it anew from the initial
+    generator state with a function that returns the told costs and raises at the first batch
+    not yet told, which is the batch asked (a deterministic replay of the told history; scipy's
+    overhead per ask grows with the generations, a few milliseconds for 50). The checkpoint is
+    the same replay (:mod:`ca_tuner.optim.solver`).
+    """
+
+    method = 'de'
+    packages = ('numpy', 'scipy')
+    max_x0_rows = 1
+
+    def _setup(self) -> None:
+        budget = self._p * (self._iterations + 1)
+        self._multiplier, self._generations = _de_sizes(self._space, budget, self._p)
+        self._next: NDArray[np.float64] | None = None
+        self._scipy_done = False
+        self._scipy_message = ''
+
+    @property
+    def max_batches(self) -> int:
+        """Batches of the full budget: ``generations + 1`` (fewer if DE converges)."""
+        return self._generations + 1
+
+    def _run_scipy(self) -> None:
+        """Replay the told batches through scipy; the next batch, or scipy's end."""
+        from scipy.optimize import differential_evolution
+
+        told = self._told
+        calls = [0]
+
+        def func(zt: NDArray[np.float64]) -> NDArray[np.float64]:
+            z = np.clip(np.atleast_2d(zt.T), self._lo, self._hi)
+            j = calls[0]
+            if j < len(told):
+                if z.shape != told[j][0].shape or not np.array_equal(z, told[j][0]):
+                    msg = f'DE replay diverged at batch {j} (scipy version?)'
+                    raise TunerError(msg)
+                calls[0] += 1
+                return told[j][1].copy()
+            raise _Asked(np.atleast_2d(zt.T).copy())
+
+        x0 = None if self._x0 is None else self._x0[0]
+        try:
+            res = differential_evolution(
+                func, bounds=[tuple(b) for b in self._space.internal_bounds],
+                maxiter=self._generations, popsize=self._multiplier, vectorized=True,
+                updating='deferred', rng=rng_from_state(self._rng_state0), tol=0.0, atol=0.0,
+                polish=False, x0=x0)
+        except _Asked as asked:
+            self._next = asked.z
+            return
+        self._next = None
+        self._scipy_done = True
+        self._scipy_message = str(res.message)
+
+    def _propose(self) -> NDArray[np.float64]:
+        if self._next is None and not self._scipy_done:
+            self._run_scipy()
+        if self._next is None:  # pragma: no cover - done is checked before
+            msg = 'DE has ended'
+            raise TunerError(msg)
+        z, self._next = self._next, None
+        return z
+
+    def _observe(self, z: NDArray[np.float64], costs: NDArray[np.float64]) -> None:
+        self._told.append((z, costs))  # scipy replays this batch too
+        try:
+            self._run_scipy()
+        finally:
+            self._told.pop()
+
+    def _finished(self) -> str | None:
+        if self._scipy_done:
+            budget = self._p * (self._iterations + 1)
+            return f'evaluation budget ({budget}) used: {self._nfev} evaluations'
+        return None
+
+    def _config(self) -> dict[str, Any]:
+        return {'population': self._p, 'iterations': self._iterations, 'target': self._target}

@@ -364,6 +364,7 @@ class CulturalAlgorithm:
         """
         return {
             'version': STATE_VERSION,
+            'method': 'ca',
             'space': self._space.to_list(),
             'config': {
                 'population': self._p, 'iterations': self._iterations,
@@ -396,6 +397,9 @@ class CulturalAlgorithm:
         if not isinstance(state, Mapping) or state.get('version') != STATE_VERSION:
             version = state.get('version') if isinstance(state, Mapping) else None
             msg = f'unsupported checkpoint version {version!r}, expected {STATE_VERSION!r}'
+            raise TunerError(msg)
+        if state.get('method', 'ca') != 'ca':  # older CA checkpoints have no method
+            msg = f'checkpoint of method {state.get("method")!r}, not \'ca\''
             raise TunerError(msg)
         try:
             space = SearchSpace.from_list(state['space'])

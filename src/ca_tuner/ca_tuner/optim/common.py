@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,13 +16,63 @@ from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
 
-__all__ = ['PENALTY_COST', 'FunBatch', 'check_float', 'check_int', 'clean_costs',
+__all__ = ['PENALTY_COST', 'FunBatch', 'Solver', 'check_float', 'check_int', 'clean_costs',
            'evaluate_batch', 'make_result', 'to_rng']
 
 #: Cost that replaces a non-finite cost (NaN, +-inf) returned by the cost function.
 PENALTY_COST = 1e300
 
 FunBatch = Callable[[NDArray[np.float64]], ArrayLike]
+
+
+class Solver(Protocol):
+    """The ask/tell interface every method has (:mod:`ca_tuner.optim.methods`).
+
+    ``ask()`` returns the batch (k, n) to evaluate, in external units and inside the bounds
+    (the same batch until ``tell``); ``tell(x, costs)`` takes exactly that batch and its (k,)
+    costs; ``state_dict()`` is a strict-JSON checkpoint that the method's ``from_state``
+    continues bit for bit; ``result()`` is the best so far as a :class:`TuneResult`.
+    """
+
+    @property
+    def space(self) -> SearchSpace:
+        """The search space."""
+        ...
+
+    @property
+    def nit(self) -> int:
+        """Batches told after the first one."""
+        ...
+
+    @property
+    def nfev(self) -> int:
+        """Evaluations told so far."""
+        ...
+
+    @property
+    def done(self) -> bool:
+        """Whether the run has ended."""
+        ...
+
+    def ask(self) -> NDArray[np.float64]:
+        """The batch to evaluate, (k, n), external units."""
+        ...
+
+    def tell(self, x: ArrayLike, costs: ArrayLike) -> None:
+        """The costs of the asked batch."""
+        ...
+
+    def stop(self, message: str = 'stopped by request') -> None:
+        """End the run."""
+        ...
+
+    def result(self) -> TuneResult:
+        """The best so far."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Strict-JSON checkpoint."""
+        ...
 
 
 def make_result(space: SearchSpace, x: NDArray[np.float64], fun: float, nit: int, nfev: int,

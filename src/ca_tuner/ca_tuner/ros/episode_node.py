@@ -39,6 +39,8 @@ from ca_tuner.tuning.episode_monitor import (UNCOMMANDED, EpisodeMonitor, Episod
 
 #: wall time [s] after which an unanswered service request is sent again
 RESEND_S = 3.0
+#: queue depth of the recorded streams [messages]
+DEPTH = 10_000
 #: wall time [s] an ended reset-step episode waits for the commands of its last states
 COMMAND_DRAIN_S = 2.0
 
@@ -77,13 +79,14 @@ class EpisodeRunner(Node):
         self._step: StepWindowMonitor | None = None
         self._prebuf: list[tuple[str, int, Any]] = []
         self._sp_pub = self.create_publisher(PositionSetpoint, 'setpoint', QoSProfile(depth=10))
-        # best effort (matches any publisher) with deep queues so that bursts are not lost
-        deep = QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability)
+        # best effort (matches any publisher) with deep queues (10 s at 1 kHz) so that a
+        # runner starved of CPU for a while catches up instead of losing states
+        deep = QoSProfile(depth=DEPTH, reliability=qos_profile_sensor_data.reliability)
         self.create_subscription(ActuatorState, 'state', self._on_state, deep)
         self.create_subscription(ValveCommand, 'valve_command',
                                  lambda m: self._record('valve_command', m), deep)
         self.create_subscription(ControllerState, 'controller_state', self._on_diag,
-                                 QoSProfile(depth=1000))
+                                 QoSProfile(depth=DEPTH))
         # service clients live on a node of their own with its own executor thread: this node
         # is flooded by the 1 kHz streams (and lags behind a lockstep sim), answers must not
         self._svc = rclpy.create_node(f'{name}_services', namespace=ns or '/',

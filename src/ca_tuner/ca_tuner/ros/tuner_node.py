@@ -1,10 +1,12 @@
-"""``tuner``: tune the live controller node(s) with the cultural algorithm, episode by episode.
+"""``tuner``: tune the live controller node(s) with the cultural algorithm (or another method,
+parameter ``method``), episode by episode.
 
 ``ros2 run ca_tuner tuner --ros-args -p namespaces:="['/a', '/b']" -p output_dir:=out/tuner``
 (here: ``install/ca_tuner/lib/ca_tuner/tuner --ros-args ...``). A thin ROS shell: the parameters
-become a :class:`~ca_tuner.tuning.online.OnlineTuning` run (the CA loop is
-:func:`ca_tuner.optim.ca.optimize`), one :class:`~ca_tuner.ros.episode_node.EpisodeRunner` per axis
-namespace runs the episodes in parallel threads. Per candidate: one
+become a :class:`~ca_tuner.tuning.online.OnlineTuning` run (the loop is
+:func:`ca_tuner.optim.methods.optimize`), one
+:class:`~ca_tuner.ros.episode_node.EpisodeRunner` per axis namespace runs the episodes in
+parallel threads. Per candidate: one
 ``set_parameters_atomically`` call on ``<ns>/controller`` (a refusal is logged and costs
 ``2 failure_cost``), the start setpoint, a plant reset (``<ns>/plant_sim/reset``, else wait for
 rest), a step of ``step_m`` after ``hold_s``, ``episode_s`` more recorded to
@@ -51,7 +53,7 @@ from ca_tuner.tuning.online import (EpisodeRecord, OnlineTuning, candidate_param
                                     refused_cost, trace_cost)
 from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, Invalid, candidate_values,
                                       check_settings, gains_locked_reason, plain_params,
-                                      retry_invalid, safety_limits)
+                                      retry_invalid, safety_limits, solver_kwargs)
 
 
 def _error_line(text: str) -> None:
@@ -113,11 +115,8 @@ class TunerNode(Node):
         out = Path(s['output_dir'])
         self._s, self._weights, self._limits = s, weights, limits
         tuning = OnlineTuning(space, out, self._episode, len(self.runners),
-                              log=self.get_logger().info,
-                              ca_kwargs={'population': s['population'],
-                                         'iterations': s['iterations'], 'alpha': s['alpha'],
-                                         'beta': s['beta'], 'acceptance': s['acceptance'],
-                                         'rng': s['seed'], 'x0': x0})
+                              log=self.get_logger().info, method=s['method'],
+                              ca_kwargs=solver_kwargs(s, x0))
         wall = time.monotonic()
         n_before = len(tuning.records)
         result = tuning.run()
@@ -130,12 +129,14 @@ class TunerNode(Node):
         final = plain_params(self.runners[0].get_params(names))
         config = ControllerConfig.from_params(final)
         write_params_yaml(out / 'controller.yaml', config,
-                          f'tuned online by ca_tuner tuner: cost {result.fun!r} ({s["cost"]})\n'
+                          f'tuned online by ca_tuner tuner ({s["method"]}): cost '
+                          f'{result.fun!r} ({s["cost"]})\n'
                           f'variables {dict(result.x_dict)}')
         summary = tuning.summary(result)
         n_run = len(tuning.records) - n_before
         summary.update({
-            'cost': s['cost'], 'weights': weights.to_dict(), 'applied': best,
+            'method': s['method'], 'cost': s['cost'], 'weights': weights.to_dict(),
+            'applied': best,
             'namespaces': s['namespaces'], 'controller_yaml': str(out / 'controller.yaml'),
             'episodes_run': n_run, 'wall_s': wall,
             'episodes_per_min': 60.0 * n_run / wall if wall > 0 else None,

@@ -1,5 +1,6 @@
 """The scoring layer: step and tracking metrics, setpoint profiles, the closed-loop simulator
-(controller + plant core, batched and scalar) and the cost functions built on them. No ROS.
+(controller + plant core, batched and scalar), the small-signal loop margins and the cost
+functions built on them. No ROS.
 
 The public names are re-exported here and imported on first use (PEP 562,
 :mod:`pneu_util.lazy`), so that importing
@@ -20,6 +21,9 @@ if TYPE_CHECKING:
     from ca_tuner.scoring.cost import (DEFAULT_FAILURE_COST, MODES, BatchCost, CostEvaluation,
                                        CostWeights, aggregate, make_cost, resolve_variable,
                                        trajectory_cost)
+    from ca_tuner.scoring.margins import (MarginLimits, linearize_controller, loop_margins,
+                                          loop_tf, margin_plants, margins_at_plants,
+                                          margins_of_tf)
 
 _EXPORTS = {
     'BatchCost': 'ca_tuner.scoring.cost',
@@ -28,9 +32,16 @@ _EXPORTS = {
     'CostWeights': 'ca_tuner.scoring.cost',
     'DEFAULT_FAILURE_COST': 'ca_tuner.scoring.cost',
     'MODES': 'ca_tuner.scoring.cost',
+    'MarginLimits': 'ca_tuner.scoring.margins',
     'Profile': 'ca_tuner.scoring.profile',
     'aggregate': 'ca_tuner.scoring.cost',
+    'linearize_controller': 'ca_tuner.scoring.margins',
+    'loop_margins': 'ca_tuner.scoring.margins',
+    'loop_tf': 'ca_tuner.scoring.margins',
     'make_cost': 'ca_tuner.scoring.cost',
+    'margin_plants': 'ca_tuner.scoring.margins',
+    'margins_at_plants': 'ca_tuner.scoring.margins',
+    'margins_of_tf': 'ca_tuner.scoring.margins',
     'pair_members': 'ca_tuner.scoring.closed_loop',
     'resolve_variable': 'ca_tuner.scoring.cost',
     'simulate_closed_loop': 'ca_tuner.scoring.closed_loop',
@@ -41,8 +52,10 @@ _EXPORTS = {
 }
 
 __all__ = ['BatchCost', 'ClosedLoopResult', 'CostEvaluation', 'CostWeights',
-           'DEFAULT_FAILURE_COST', 'MODES', 'Profile', 'aggregate', 'make_cost', 'pair_members',
-           'resolve_variable', 'simulate_closed_loop', 'simulate_scalar', 'step_metrics',
-           'tracking_metrics', 'trajectory_cost']
+           'DEFAULT_FAILURE_COST', 'MODES', 'MarginLimits', 'Profile', 'aggregate',
+           'linearize_controller', 'loop_margins', 'loop_tf', 'make_cost', 'margin_plants',
+           'margins_at_plants', 'margins_of_tf', 'pair_members', 'resolve_variable',
+           'simulate_closed_loop', 'simulate_scalar', 'step_metrics', 'tracking_metrics',
+           'trajectory_cost']
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

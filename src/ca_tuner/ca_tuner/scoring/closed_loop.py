@@ -14,6 +14,11 @@ A run over ``t_end_s`` has ``N = round(t_end_s / dt_s)`` periods and ``N + 1`` s
 ``t_0 .. t_N``; the command at ``t_N`` is computed (and recorded) but not applied, so every
 sample carries the command computed from it, as a recorded bag does.
 
+``command_delay_steps = d`` (default 0) adds a transport delay of ``d`` periods between the
+controller and the valve (a slow network or driver): the command held over period ``k`` is the
+one computed at ``t_{k-d}``, and 0 V (centred spool) over the first ``d`` periods. The recorded
+``command_v`` stays the computed command, so the applied one is ``command_v[k - d]``.
+
 Batch members are (controller config, plant parameter set) pairs; :func:`pair_members` flattens
 a population times a set of plants (e.g. the 32 Table 1 corners) into one batch, member
 ``i * P + j`` = config ``i`` on plant ``j``. Per period there is one
@@ -44,7 +49,7 @@ tests check that both batched engines agree with it.
 This module is longer than 400 lines: one concept (the closed loop), two engines that the tests
 compare sample for sample, kept side by side so that they stay alike.
 
-Length: about 460 lines, 50 of them the description above; the batched and the scalar loop stay
+Length: about 490 lines, 55 of them the description above; the batched and the scalar loop stay
 together because the scalar one is the reference the batched one is tested against, period by
 period.
 """
@@ -205,6 +210,14 @@ def _initial_states(batch: ParamArrays, initial_position: ArrayLike | None,
         raise TunerError(*err.args) from err
 
 
+def _check_delay(command_delay_steps: int) -> int:
+    d = command_delay_steps
+    if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+        msg = f'command_delay_steps={d!r} must be an integer >= 0 [periods]'
+        raise TunerError(msg)
+    return int(d)
+
+
 def _check_time(t_end_s: float, dt_s: float) -> int:
     for name, v in (('t_end_s', t_end_s), ('dt_s', dt_s)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) \
@@ -237,6 +250,7 @@ def simulate_closed_loop(
     substeps: int | None = None,
     engine: Engine = 'auto',
     record: Literal['minimal', 'full'] = 'full',
+    command_delay_steps: int = 0,
 ) -> ClosedLoopResult:
     """Run B closed loops (controller member b on plant set b) in one batch.
 
@@ -271,6 +285,9 @@ def simulate_closed_loop(
         ``'auto'`` is ``'fast'`` when numba is available, else ``'reference'``.
     record : {'minimal', 'full'}
         ``'minimal'`` skips velocity, pressures and spool (less memory for large batches).
+    command_delay_steps : int
+        Transport delay ``d`` [periods] from controller to valve (module docstring): the
+        command applied over period ``k`` is the one computed at ``t_{k-d}``; 0 V before.
 
     Returns
     -------
@@ -285,6 +302,7 @@ def simulate_closed_loop(
         msg = f'profile must be a Profile, got {profile!r}'
         raise TunerError(msg)
     n_per = _check_time(t_end_s, dt_s)
+    delay = _check_delay(command_delay_steps)
     if engine not in ('auto', 'fast', 'reference'):
         msg = f'engine={engine!r} is not one of auto, fast, reference'
         raise TunerError(msg)
@@ -343,6 +361,8 @@ def simulate_closed_loop(
     rec_sat = np.empty(shape, dtype=bool)
     u_limits = np.array([[c.u_min, c.u_max] for c in configs])
 
+    # commands on their way to the valve: slot k % d holds the one computed at t_{k-d}
+    pending = np.zeros((delay, b))
     ctrl.reset()
     step = ctrl.step
     # x is updated in place by the plant, so its column views stay valid
@@ -369,6 +389,10 @@ def simulate_closed_loop(
             if fd_t[k] != fd_now:
                 fd_now = fd_t[k]
                 fd[:] = fd_now
+            if delay:
+                applied = pending[k % delay].copy()
+                pending[k % delay] = cmd
+                cmd = applied
             step_batch(x, cmd, fd, batch, dt_s, n_sub, out=x)
     extra: list[Array | None] = [None] * 4
     if rec_x is not None:
@@ -399,6 +423,7 @@ def simulate_scalar(
     sensor: SensorModel | None = None,
     rng: np.random.Generator | int | None = None,
     substeps: int | None = None,
+    command_delay_steps: int = 0,
 ) -> Trace:
     """One closed loop with the scalar :class:`Controller` and :class:`PlantStepper`.
 
@@ -412,6 +437,9 @@ def simulate_scalar(
     params : PlantParams
     profile, t_end_s, dt_s, disturbance, initial_position, x0, sensor, rng, substeps
         As for :func:`simulate_closed_loop` (scalars).
+    command_delay_steps : int
+        As for :func:`simulate_closed_loop`: the command computed at ``t_{k-d}`` is applied
+        over period ``k``, 0 V over the first ``d`` periods.
 
     Returns
     -------
@@ -423,6 +451,7 @@ def simulate_scalar(
         msg = f'profile must be a Profile, got {profile!r}'
         raise TunerError(msg)
     n_per = _check_time(t_end_s, dt_s)
+    delay = _check_delay(command_delay_steps)
     ctrl = config if isinstance(config, Controller) else Controller(config)
     ctrl.reset()
     try:
@@ -442,6 +471,7 @@ def simulate_scalar(
     n = n_per + 1
     rec = {name: np.empty(n) for name in ('r', 'y', 'v', 'p1', 'p2', 'u')}
     sat = np.zeros(n, dtype=bool)
+    pending = [0.0] * delay   # slot k % d: the command computed at t_{k-d}
     for k in range(n):
         xm = state if sensor is None else sensor.apply(state, gen)
         r = x_init + float(off[k])
@@ -455,7 +485,10 @@ def simulate_scalar(
         sat[k] = out.saturated
         if k < n_per:
             fd = 0.0 if disturbance is None else float(disturbance.force_at(t[k]))
-            state = stepper.step(out.command, fd)
+            u = out.command
+            if delay:
+                u, pending[k % delay] = pending[k % delay], u
+            state = stepper.step(u, fd)
     return Trace(t_s=t, setpoint_m=rec['r'], position_m=rec['y'], command_v=rec['u'],
                  velocity_m_s=rec['v'], pressure_1_pa=rec['p1'], pressure_2_pa=rec['p2'],
                  saturated=sat)

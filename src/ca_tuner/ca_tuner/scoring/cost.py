@@ -30,6 +30,17 @@ Over a set of plants (the robust cost), member costs ``J_ij`` (controller i, pla
 reduced by ``mode``: ``'nominal'`` (one plant, the nominal one by default), ``'worst'``
 (``max_j``) or ``'mean'`` (``mean_j``); a failure on any plant therefore dominates both.
 
+**Margin constraints** (``make_cost(..., margin_limits=MarginLimits())``, off by default): each
+valid candidate is also linearized (:mod:`ca_tuner.scoring.margins`: the controller's slopes at
+the origin on eqs 8-12, the zero-order hold's delay) at every plant of ``margin_plants`` (default
+the nominal plant, first, and the 32 Table 1 corners); if its gain, phase or delay margin is
+below a limit at any of them, or its linearized closed loop is unstable there, the aggregated
+cost gets ``weight (1 + V)`` [m^2 s] added, ``V`` in (0, 4] the summed relative shortfall
+(:class:`~ca_tuner.scoring.margins.MarginLimits`; 100..500 m^2 s with the default weight:
+finite, above any trajectory cost, below a failure, and larger for a larger violation). The
+member costs stay the trajectory costs; :attr:`CostEvaluation.margin_penalty` holds the
+penalties. Without the option nothing is linearized and every cost is what it was.
+
 :func:`make_cost` maps decision variables by name to :class:`ControllerConfig` fields
 (case-insensitive: ``'Kp'`` -> ``kp``; ``'e_sigma_upper[1]'`` one element of a tuple field;
 ``'e_sigma_upper'`` every element) and evaluates the whole population times the plants in one
@@ -38,8 +49,9 @@ batched closed-loop run (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loo
 This module is longer than 400 lines: one concept (the tuning cost, from trajectory metrics
 to the batched cost over a population and a set of plants), most of it docstrings with units.
 
-Length: about 480 lines, 45 of them the definition above; the per-trajectory cost, the aggregation
-over plants and the batched cost object are one definition of "the cost" and are read together.
+Length: about 550 lines, 60 of them the definition above; the per-trajectory cost, the aggregation
+over plants, the margin penalty and the batched cost object are one definition of "the cost" and
+are read together.
 """
 
 from __future__ import annotations
@@ -57,11 +69,14 @@ from numpy.typing import ArrayLike, NDArray
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.scoring.closed_loop import ClosedLoopResult, Engine, simulate_closed_loop
+from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
+from ca_tuner.scoring.margins import margin_plants as default_margin_plants
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.metrics import step_metrics
 from it2flc_controller import ControllerConfig
 from it2flc_controller.errors import FuzzyError
+from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.params import ParamArrays, PlantParams, corners, stack
 
 __all__ = [
@@ -283,6 +298,9 @@ class CostEvaluation:
     result : ClosedLoopResult or None
         The closed-loop run (member ``i' * P + j`` over the valid candidates ``i'``) if
         requested.
+    margin_penalty : ndarray (C,) or None
+        Margin penalty [m^2 s] included in ``cost`` (zeros without margin limits and for
+        invalid candidates).
     """
 
     x: NDArray[np.float64]
@@ -292,6 +310,7 @@ class CostEvaluation:
     metrics: list[list[StepMetrics | None]]
     configs: list[ControllerConfig | None]
     result: ClosedLoopResult | None = None
+    margin_penalty: NDArray[np.float64] | None = None
 
 
 @dataclass(eq=False)
@@ -302,10 +321,14 @@ class BatchCost:
     ----------
     space, base_config, plant_names, plants, profile, t_end_s, mode, weights, dt_s
         As given to :func:`make_cost`.
+    margin_limits : MarginLimits or None
+        Margin constraints (None: off).
+    margin_plants : list of (name, PlantParams)
+        Plants of the margin constraints, the nominal one first.
     nfev : int
         Candidates evaluated so far.
-    sim_wall_s, metrics_wall_s : float
-        Wall time spent in the closed loop and in the metrics [s].
+    sim_wall_s, metrics_wall_s, margins_wall_s : float
+        Wall time spent in the closed loop, in the metrics and in the margins [s].
     """
 
     space: SearchSpace
@@ -318,13 +341,18 @@ class BatchCost:
     weights: CostWeights
     dt_s: float = 1.0e-3
     engine: Engine = 'auto'
+    margin_limits: MarginLimits | None = None
+    margin_plants: list[tuple[str, PlantParams]] = field(default_factory=list)
     nfev: int = 0
     sim_wall_s: float = 0.0
     metrics_wall_s: float = 0.0
+    margins_wall_s: float = 0.0
     _targets: list[tuple[str, int | None]] = field(default_factory=list, repr=False)
     _stack_cache: dict[int, ParamArrays] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
+        if self.margin_limits is not None and not self.margin_plants:
+            self.margin_plants = default_margin_plants()
         self._targets = [resolve_variable(n) for n in self.space.names]
         seen = [(f, i) for f, i in self._targets]
         for k, t in enumerate(seen):
@@ -352,6 +380,20 @@ class BatchCost:
             return self.base_config.replace(**changes)
         except FuzzyError as err:
             raise TunerError(*err.args) from err
+
+    def margin_penalty(self, config: ControllerConfig) -> float:
+        """Margin penalty [m^2 s] of one config (module docstring); 0 without limits.
+
+        A loop whose margins cannot be computed counts as the largest violation (``V = 4``).
+        """
+        limits = self.margin_limits
+        if limits is None:
+            return 0.0
+        try:
+            at = [m for _, m in margins_at_plants(config, self.margin_plants, self.dt_s)]
+        except (PlantError, TunerError, ValueError, np.linalg.LinAlgError):
+            return limits.weight * 5.0
+        return limits.penalty(at[0], at[1:])
 
     def _params(self, n_valid: int) -> ParamArrays:
         if n_valid not in self._stack_cache:
@@ -401,9 +443,16 @@ class BatchCost:
             self.sim_wall_s += t1 - t0
             self.metrics_wall_s += time.perf_counter() - t1
         cost = aggregate(member, self.mode)
+        penalty = np.zeros(k)
+        if self.margin_limits is not None:
+            t2 = time.perf_counter()
+            for i in valid:
+                penalty[i] = self.margin_penalty(cast(ControllerConfig, configs[i]))
+            cost = cost + penalty
+            self.margins_wall_s += time.perf_counter() - t2
         self.nfev += k
         return CostEvaluation(X, cost, member, failed, metrics, configs,
-                              result if keep_result else None)
+                              result if keep_result else None, margin_penalty=penalty)
 
     def _step_time(self, result: ClosedLoopResult) -> float | None:
         t0 = self.profile.time
@@ -427,6 +476,8 @@ def make_cost(
     weights: CostWeights | None = None,
     dt_s: float = 1.0e-3,
     engine: Engine = 'auto',
+    margin_limits: MarginLimits | None = None,
+    margin_plants: Sequence[tuple[str, PlantParams]] | None = None,
 ) -> BatchCost:
     """Batched cost of controller candidates over one or several plants.
 
@@ -453,6 +504,11 @@ def make_cost(
         Control period [s].
     engine : str
         Closed-loop engine (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loop`).
+    margin_limits : MarginLimits, optional
+        Margin constraints (module docstring); default None: off, no linearization.
+    margin_plants : sequence of (name, PlantParams), optional
+        Plants of the margin constraints, the nominal one first (default
+        :func:`ca_tuner.scoring.margins.margin_plants`: nominal and the 32 corners).
 
     Returns
     -------
@@ -478,7 +534,21 @@ def make_cost(
             or not math.isfinite(t_end_s) or t_end_s <= 0.0:
         msg = f't_end_s={t_end_s!r} [s] must be positive'
         raise TunerError(msg)
+    if margin_limits is not None and not isinstance(margin_limits, MarginLimits):
+        msg = f'margin_limits must be MarginLimits or None, got {margin_limits!r}'
+        raise TunerError(msg)
+    mplants: list[tuple[str, PlantParams]] = []
+    if margin_plants is not None:
+        mplants = list(margin_plants)
+        if not mplants:
+            msg = 'margin_plants is empty'
+            raise TunerError(msg)
+        for i, item in enumerate(mplants):
+            if not (isinstance(item, tuple) and len(item) == 2
+                    and isinstance(item[1], PlantParams)):
+                msg = f'margin_plants[{i}]={item!r} is not a (name, PlantParams) pair'
+                raise TunerError(msg)
     return BatchCost(space=space, base_config=base, plant_names=names, plants=plist,
                      profile=prof, t_end_s=float(t_end_s), mode=mode,
                      weights=CostWeights() if weights is None else weights, dt_s=float(dt_s),
-                     engine=engine)
+                     engine=engine, margin_limits=margin_limits, margin_plants=mplants)

@@ -1,8 +1,10 @@
 """Offline tuning (the core of ``tune_offline``): the controller gains against the plant core.
 
-The cultural algorithm (:class:`ca_tuner.optim.ca.CulturalAlgorithm`, ask/tell) proposes a
-population per generation; :func:`ca_tuner.scoring.cost.make_cost` scores it in one batched
-closed-loop run (population x plants). After every generation the solver's ``state_dict`` is
+The cultural algorithm (:class:`ca_tuner.optim.ca.CulturalAlgorithm`, ask/tell), or another
+method of :mod:`ca_tuner.optim.methods` (``method``: ``de``, ``random``, ``cmaes``, ``bo``),
+proposes a population per generation; :func:`ca_tuner.scoring.cost.make_cost` scores it in one
+batched closed-loop run (population x plants). After every generation the solver's
+``state_dict`` is
 written atomically to ``OUT/checkpoint.json`` (with the run's settings), so ``--resume``
 continues to exactly the result of an uninterrupted run. At the end it writes
 ``controller.yaml`` (ROS parameters for the ``controller`` node, key ``/**`` so that it applies
@@ -47,7 +49,8 @@ import numpy as np
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_safe, write_text_atomic
 from ca_tuner.optim.baselines import de_search, random_search
-from ca_tuner.optim.ca import CulturalAlgorithm
+from ca_tuner.optim.baselines import DifferentialEvolution
+from ca_tuner.optim.methods import check_method, make_solver, solver_from_state
 from ca_tuner.optim.space import SearchSpace, Variable
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
@@ -175,7 +178,7 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
 
 #: The settings of a run (stored in the checkpoint, so ``--resume`` reuses them), named as the
 #: ``tune_offline`` options.
-RUN_KEYS = ('controller_type', 'mode', 'population', 'iterations', 'alpha', 'beta',
+RUN_KEYS = ('controller_type', 'mode', 'method', 'population', 'iterations', 'alpha', 'beta',
             'acceptance', 'seed', 'step', 't_end', 'bounds', 'vars', 'base_params',
             'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse')
 
@@ -184,6 +187,11 @@ class OfflineSetup:
     """Everything a run needs, derived from the settings."""
 
     def __init__(self, s: dict[str, Any], base_params: dict[str, Any] | None) -> None:
+        try:
+            self.method = check_method(s.get('method', 'ca'))  # checkpoints before methods: ca
+        except TunerError as err:
+            msg = f'--method: {err}'
+            raise TunerError(msg) from err
         for k, lo in (('population', 2), ('iterations', 1)):
             if s[k] < lo:
                 msg = f'--{k} must be at least {lo}, got {s[k]!r}'
@@ -220,11 +228,15 @@ class OfflineSetup:
         if s['mode'] != 'nominal':
             self.nominal_cost = make_cost(self.space, self.base, profile=self.profile,
                                           t_end_s=s['t_end'], mode='nominal', weights=weights)
-        # The CA starts from the base gains (first individual), clipped into the box.
+        # The search starts from the base gains (the CA's and DE's first individual, the first
+        # candidate of random and bo, the CMA-ES mean), clipped into the box.
         x_base = [self._base_value(n) for n in self.space.names]
         self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
-        self.ca_kw = dict(population=s['population'], iterations=s['iterations'],
-                          alpha=s['alpha'], beta=s['beta'], acceptance=s['acceptance'])
+        self.population = int(s['population'])
+        self.solver_kw: dict[str, Any] = dict(population=s['population'],
+                                              iterations=s['iterations'])
+        if self.method == 'ca':
+            self.solver_kw.update(alpha=s['alpha'], beta=s['beta'], acceptance=s['acceptance'])
 
     def _base_value(self, name: str) -> float:
         field_name, idx = resolve_variable(name)
@@ -236,7 +248,8 @@ class OfflineSetup:
 def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = False,
                 base_params_file: str | None = None, baselines: bool = False,
                 plots: bool = True, progress: bool = True, stop_after: int | None = None) -> int:
-    """The ``tune_offline`` run: CA generations with a checkpoint each, then the outputs.
+    """The ``tune_offline`` run: generations of the method with a checkpoint each, then the
+    outputs.
 
     Parameters
     ----------
@@ -286,20 +299,22 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         msg = f'cannot create --out {str(out)!r}: {err}'
         raise TunerError(msg) from err
     if resume:
-        solver = CulturalAlgorithm.from_state(ckpt['ca'])
+        solver = solver_from_state(ckpt['ca'])
         if solver.space != setup.space:
             msg = '--resume: the checkpoint space does not match its settings'
             raise TunerError(msg)
     else:
-        solver = CulturalAlgorithm(setup.space, rng=settings['seed'], x0=setup.x_base[None, :],
-                                   **setup.ca_kw)
+        solver = make_solver(setup.method, setup.space, rng=settings['seed'],
+                             x0=setup.x_base[None, :], **setup.solver_kw)
 
     total = settings['iterations'] + 1
+    if isinstance(solver, DifferentialEvolution):
+        total = solver.max_batches
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=total, initial=len(generations), file=sys.stderr, unit='gen',
-                   desc=f'CA {settings["mode"]}', leave=False, mininterval=0.5)
+                   desc=f'{setup.method} {settings["mode"]}', leave=False, mininterval=0.5)
     t_ca = time.perf_counter()
     done_here = 0
     while not solver.done:
@@ -377,6 +392,7 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
         'plants': cost.plant_names,
         'base_config': setup.base.to_params(),
         'generations': generations,
+        'method': setup.method,
         'best': {'x': result.x_dict, 'cost': result.fun, 'nfev': result.nfev,
                  'nit': result.nit, 'message': result.message,
                  'config': best_cfg.to_params(),
@@ -402,7 +418,8 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
                                f'--params-file {out / "controller.yaml"}'))
     if plots:
         plot_run(out, generations, baselines, ev, ev_nom, setup)
-    print(f'tune_offline: {settings["mode"]} cost {result.fun:.6g} (start {ev.cost[1]:.6g}, '
+    print(f'tune_offline: {setup.method} {settings["mode"]} cost {result.fun:.6g} '
+          f'(start {ev.cost[1]:.6g}, '
           f'x{improvement:.3g}) {gains}; wrote {out}', file=sys.stderr)
 
 

@@ -9,7 +9,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['plot_run']
+__all__ = ['METHOD_LABELS', 'plot_run']
+
+#: legend label of each method (``tune_offline --method``)
+METHOD_LABELS = {'ca': 'cultural algorithm', 'de': 'differential evolution (scipy)',
+                 'random': 'random search', 'cmaes': 'CMA-ES (cmaes)', 'bo': 'TPE (optuna)'}
 
 
 def plot_run(out: Path, generations: list[dict[str, Any]], baselines: dict[str, Any],
@@ -26,10 +30,11 @@ def plot_run(out: Path, generations: list[dict[str, Any]], baselines: dict[str, 
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.plot([g['nit'] for g in generations], [g['best_cost'] for g in generations], 'o-',
-            ms=3, label='cultural algorithm')
-    p = setup.ca_kw['population']
-    for key, label in (('de', 'differential evolution (scipy)'), ('random', 'random search')):
+    p = setup.population
+    ax.plot([g['nfev'] / p - 1 for g in generations], [g['best_cost'] for g in generations],
+            'o-', ms=3, label=METHOD_LABELS[setup.method])
+    for key in ('de', 'random'):
+        label = f'{METHOD_LABELS[key]}, baseline'
         if key in baselines:
             h = baselines[key]['history']
             nfev = np.linspace(0, baselines[key]['nfev'], len(h) + 1)[1:]

@@ -1,8 +1,8 @@
 """Online tuning core (no ``rclpy``): episodes scored from their bags, checkpoints, summary.
 
 The ``tuner`` node (:mod:`ca_tuner.ros.tuner_node`) is a thin ROS shell around
-:class:`OnlineTuning`. One generation of the cultural algorithm
-(:func:`ca_tuner.optim.ca.optimize`, ask/tell) is one batch of episodes; the batch is spread
+:class:`OnlineTuning`. One generation of the cultural algorithm, or of another method
+(:func:`ca_tuner.optim.methods.optimize`, ask/tell), is one batch of episodes; the batch is spread
 over ``n_workers`` axes in threads, and each episode is run by a caller-supplied
 ``evaluate(worker, generation, candidate, x, bag)`` that sets the gains, runs the episode,
 records it to ``bag`` and returns an :class:`EpisodeRecord` whose cost was computed **from the
@@ -57,7 +57,7 @@ from ca_tuner.bags.io import INCOMPLETE_SUFFIX, read_trace
 from ca_tuner.bags.score import score_trace
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import write_json_atomic
-from ca_tuner.optim.ca import optimize
+from ca_tuner.optim.methods import check_method, optimize
 from ca_tuner.records import TuneResult
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import Trace
@@ -294,7 +294,8 @@ class _EpisodeLog:
 
 # ------------------------------------------------------------------------------ the run
 class OnlineTuning:
-    """The cultural algorithm over episodes on ``n_workers`` axes, resumable.
+    """The cultural algorithm (or another method) over episodes on ``n_workers`` axes,
+    resumable.
 
     Parameters
     ----------
@@ -309,18 +310,23 @@ class OnlineTuning:
     n_workers : int
         Axes used in parallel (one thread each).
     ca_kwargs : mapping
-        Keywords of :class:`~ca_tuner.optim.ca.CulturalAlgorithm` for a new run (ignored when
+        Keywords of the method's solver (:func:`ca_tuner.optim.methods.make_solver`; for the
+        CA those of :class:`~ca_tuner.optim.ca.CulturalAlgorithm`) for a new run (ignored when
         resuming: the checkpoint holds them).
     log : callable
         Progress lines (e.g. a ROS logger's ``info``).
+    method : str
+        One of :data:`ca_tuner.optim.methods.METHODS` (default ``'ca'``); a checkpoint of
+        another method in ``output_dir`` is refused.
     """
 
     def __init__(self, space: SearchSpace, output_dir: Path | str, evaluate: Evaluate,
                  n_workers: int = 1, *, ca_kwargs: Mapping[str, Any] | None = None,
-                 log: Callable[[str], None] = print) -> None:
+                 log: Callable[[str], None] = print, method: str = 'ca') -> None:
         if n_workers < 1:
             msg = f'n_workers must be >= 1, got {n_workers!r}'
             raise TunerError(msg)
+        self.method = check_method(method)
         self.space = space
         self.output_dir = Path(output_dir)
         self.episodes_dir = self.output_dir / EPISODES_DIR
@@ -352,6 +358,12 @@ class OnlineTuning:
                    f'{data.get("version")!r}, expected {_CHECKPOINT_VERSION}')
             raise TunerError(msg)
         state = data['ca']
+        stored = state.get('method', 'ca')  # checkpoints before methods: ca
+        if stored != self.method:
+            msg = (f'checkpoint {str(self.checkpoint_path)!r} was written by method {stored!r}, '
+                   f'not {self.method!r}: set method to {stored!r} to resume it, or use '
+                   'another output_dir')
+            raise TunerError(msg)
         if SearchSpace.from_list(state['space']) != self.space:
             msg = (f'checkpoint {str(self.checkpoint_path)!r} tunes {state["space"]!r}, not '
                    f'{self.space.to_list()!r}: use another output_dir')
@@ -372,7 +384,8 @@ class OnlineTuning:
         return None
 
     def _batch(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Evaluate one generation (the ``fun_batch`` of :func:`ca_tuner.optim.ca.optimize`)."""
+        """Evaluate one generation (the ``fun_batch`` of
+        :func:`ca_tuner.optim.methods.optimize`)."""
         g = self._generation
         t0 = time.monotonic()
         costs = np.full(X.shape[0], np.nan)
@@ -427,15 +440,16 @@ class OnlineTuning:
         return costs
 
     def run(self) -> TuneResult:
-        """Run (or resume) to the end of the budget; returns the CA's result."""
+        """Run (or resume) to the end of the budget; returns the method's result."""
         state = self._load_state()
         if state is not None:
             self.resumed = True
-            self._log(f'resuming {str(self.checkpoint_path)!r} at generation '
-                      f'{self._generation} ({len(self.records)} episodes logged)')
-            return optimize(self._batch, self.space, checkpoint=self._checkpoint, state=state)
-        return optimize(self._batch, self.space, checkpoint=self._checkpoint,
-                        **self._ca_kwargs)
+            self._log(f'resuming {str(self.checkpoint_path)!r} ({state.get("method", "ca")}) '
+                      f'at generation {self._generation} ({len(self.records)} episodes logged)')
+            return optimize(self._batch, self.space, method=self.method,
+                            checkpoint=self._checkpoint, state=state)
+        return optimize(self._batch, self.space, method=self.method,
+                        checkpoint=self._checkpoint, **self._ca_kwargs)
 
     def summary(self, result: TuneResult) -> dict[str, Any]:
         """The run as a JSON-ready dict (``summary.json``).
@@ -447,6 +461,7 @@ class OnlineTuning:
         """
         gens = sorted({r.generation for r in self.records})
         return {
+            'method': self.method,
             'best_x': dict(result.x_dict),
             'best_cost': _json_float(result.fun),
             'history': [_json_float(h) for h in result.history],

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple, TypeVar
 
 from ca_tuner.bags.io import STORAGES
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.methods import check_method
 from ca_tuner.scoring.cost import resolve_variable
 from ca_tuner.tuning.episode_monitor import SafetyLimits
 from ca_tuner.tuning.offline import offline_space
@@ -39,12 +40,14 @@ DOUBLE_ARRAY = _DoubleArray()
 PARAMS: dict[str, tuple[Any, str]] = {
     'namespaces': ([''], "axes used in parallel, each with plant_sim + controller ('' = root)"),
     'output_dir': ('out/tuner', 'run folder: bags, checkpoint, controller.yaml, summary.json'),
-    'population': (20, 'CA population size p [-] (Table 3: 20)'),
-    'iterations': (50, 'CA generations after the initial population [-] (Table 3: 50)'),
+    'method': ('ca', "optimizer: 'ca' (cultural algorithm), 'de', 'random', 'cmaes' or 'bo' "
+                     '(Bayesian optimization, TPE); the same budget for each'),
+    'population': (20, 'candidates per generation (CA population size p) [-] (Table 3: 20)'),
+    'iterations': (50, 'generations after the first [-] (Table 3: 50)'),
     'alpha': (0.3, 'CA step scale relative to the normative interval [-] (Table 3: 0.3)'),
     'beta': (0.5, 'CA probability of situational influence per variable [-] (Table 3: 0.5)'),
     'acceptance': (0.35, 'CA accepted fraction of the population [-] (Table 3: 0.35)'),
-    'seed': (0, 'CA random seed [-]'),
+    'seed': (0, 'random seed of the optimizer [-]'),
     'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1])'),
     'lower_bounds': (DOUBLE_ARRAY, 'lower bounds per variable, unit of each parameter '
                                    '(empty: defaults)'),
@@ -90,11 +93,13 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     Raises
     ------
     TunerError
-        Naming the bad value: repeated or no namespaces, unknown storage or cost, a
+        Naming the bad value: an unknown method, repeated or no namespaces, unknown storage
+        or cost, a
         non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
         ``iterations < 0``, ``population < 2``, bounds not one per variable.
     """
     s = {name: values[name] for name in PARAMS}
+    check_method(s['method'])
     s['namespaces'] = ['/' + n.strip('/') if n.strip('/') else '' for n in s['namespaces']]
     if not s['namespaces'] or len(set(s['namespaces'])) != len(s['namespaces']):
         raise TunerError(f"namespaces must be distinct and not empty, got {s['namespaces']!r}")
@@ -114,6 +119,21 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
                          f'variable {names!r} (or both empty for the defaults)')
     s['space'] = offline_space(names, dict(zip(names, zip(lo, hi))) if lo else None)
     return s
+
+
+def solver_kwargs(settings: Mapping[str, Any],
+                  x0: Sequence[Sequence[float]] | None = None) -> dict[str, Any]:
+    """Keywords of :func:`ca_tuner.optim.methods.make_solver` for checked ``settings``:
+    population, iterations, the seed as rng, ``x0`` (the first candidates; the CMA-ES mean),
+    and for ``method='ca'`` alpha, beta and acceptance (the other methods do not take them).
+    """
+    kw: dict[str, Any] = {'population': settings['population'],
+                          'iterations': settings['iterations'], 'rng': settings['seed'],
+                          'x0': None if x0 is None else [list(row) for row in x0]}
+    if settings['method'] == 'ca':
+        kw.update(alpha=settings['alpha'], beta=settings['beta'],
+                  acceptance=settings['acceptance'])
+    return kw
 
 
 def safety_limits(settings: Mapping[str, Any]) -> SafetyLimits:
@@ -194,4 +214,4 @@ def retry_invalid(attempt: Callable[[], T | Invalid], max_retries: int, *, where
 
 __all__ = ['DOUBLE_ARRAY', 'PARAMS', 'POSITIVE', 'Invalid', 'candidate_values',
            'check_settings', 'gains_locked_reason', 'plain_params', 'retry_invalid',
-           'safety_limits']
+           'safety_limits', 'solver_kwargs']

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from ca_tuner.cli.evaluate import main
-from ca_tuner.evaluation.analysis import (_bb_voltage, disturbance_recovery, linearize_controller,
-                                          loop_tf)
+from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
+from ca_tuner.scoring.margins import linearize_controller, loop_tf
 from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
@@ -78,8 +78,8 @@ def test_evaluate_json_keys_are_stable(report: tuple[Path, dict[str, Any]]) -> N
         assert set(rep['tracking']['scurve']['controllers'][k]) == {'rms_m', 'peak_m'}
         assert {'recovery_time_s', 'residual_error_m'} <= set(
             rep['disturbance']['controllers'][k])
-        assert {'gain_margin', 'phase_margin_deg', 'closed_loop_poles_rad_s'} <= set(
-            rep['linear']['controllers'][k])
+        assert {'gain_margin', 'phase_margin_deg', 'delay_margin_s', 'closed_loop_poles_rad_s',
+                'corners_min_delay_margin_s'} <= set(rep['linear']['controllers'][k])
         assert set(rep['table5']['ours'][k]) == {'nominal', 'worst_corner'}
         tuning = rep['tuning'][k]
         assert len(tuning['history_m2s']) == rep['budget']['iterations'] + 1

@@ -153,6 +153,37 @@ def test_pair_members_order() -> None:
         pair_members([], _plants())
 
 
+def test_command_delay_applies_the_command_of_d_periods_before() -> None:
+    """command_delay_steps = d: the valve gets 0 V over the first d periods, then the command
+    computed d periods before (an open-loop replay of the shifted commands gives the same
+    states); the recorded commands are the computed ones; batched and scalar loops agree;
+    d = 0 is the undelayed loop bit for bit."""
+    prof = Profile.step(0.1)
+    plain = simulate_closed_loop(ControllerConfig(), NOMINAL, prof, 0.3)
+    zero = simulate_closed_loop(ControllerConfig(), NOMINAL, prof, 0.3, command_delay_steps=0)
+    np.testing.assert_array_equal(zero.position_m, plain.position_m)
+    d = 3
+    res = simulate_closed_loop(ControllerConfig(), NOMINAL, prof, 0.3, command_delay_steps=d)
+    applied = np.concatenate([np.zeros(d), res.command_v[:-1 - d, 0]])
+    t, x = simulate(NOMINAL, applied, dt=1e-3)
+    np.testing.assert_array_equal(x[:, 0], res.position_m[:, 0])
+    assert np.all(res.position_m[:d + 1, 0] == 0.0) and res.position_m[d + 2, 0] != 0.0
+    assert res.command_v[0, 0] == plain.command_v[0, 0]   # computed from the same sample
+    assert not np.allclose(res.position_m, plain.position_m)
+    for cfg, p in ((ControllerConfig(), corners()[0][1]), (CONFIGS[2], NOMINAL)):
+        bat = simulate_closed_loop(cfg, p, prof, 0.3, command_delay_steps=d)
+        tr = simulate_scalar(cfg, p, prof, 0.3, command_delay_steps=d)
+        np.testing.assert_allclose(tr.position_m, bat.position_m[:, 0], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(tr.command_v, bat.command_v[:, 0], rtol=0, atol=1e-5)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(TunerError, match=rf'command_delay_steps={bad!r} must be an integer'):
+            simulate_closed_loop(ControllerConfig(), NOMINAL, prof, 0.1,
+                                 command_delay_steps=bad)  # type: ignore[arg-type]
+        with pytest.raises(TunerError, match=rf'command_delay_steps={bad!r}'):
+            simulate_scalar(ControllerConfig(), NOMINAL, prof, 0.1,
+                            command_delay_steps=bad)  # type: ignore[arg-type]
+
+
 def test_bad_arguments_raise_tuner_error() -> None:
     """Sizes, times, profiles, positions and options are checked."""
     with pytest.raises(TunerError, match='kind'):

@@ -1,5 +1,5 @@
 """Tests of ca_tuner.scoring.cost: failures are finite, robust reductions, penalties, name
-mapping."""
+mapping, margin constraints."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.cost import (CostWeights, aggregate, make_cost, resolve_variable,
                            trajectory_cost)
 from ca_tuner.errors import TunerError
+from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.metrics import step_metrics
 from ca_tuner.optim.space import SearchSpace, Variable
 from it2flc_controller import ControllerConfig
@@ -148,3 +149,63 @@ def test_bad_arguments() -> None:
         CostWeights(overshoot=-1.0)
     with pytest.raises(TunerError, match='shape'):
         aggregate(np.zeros(3), 'worst')
+
+
+#: PD candidates of the margin tests: the shipped PD default meets every margin limit; the
+#: other two have too small a gain margin at the corners (20 V/m: 4.4 dB) and, more so, an
+#: unstable linearization (60 V/m, 1.2 V s/m)
+PID_SPACE = SearchSpace([Variable('Kp', 1.0, 100.0), Variable('Kd', 0.0, 2.0)])
+PID_BASE = ControllerConfig(controller_type='pid')
+PID_X = np.array([[15.0, 0.2], [20.0, 0.05], [60.0, 1.2]])
+
+
+def test_margin_constraints_are_off_by_default() -> None:
+    """Without margin_limits no margin penalty is added: the cost is the aggregated member
+    cost, as before the option existed."""
+    fun = make_cost(PID_SPACE, PID_BASE, t_end_s=0.5)
+    assert fun.margin_limits is None and fun.margin_plants == []
+    ev = fun.evaluate(PID_X)
+    assert ev.margin_penalty is not None and np.all(ev.margin_penalty == 0.0)
+    np.testing.assert_array_equal(ev.cost, ev.member_cost[:, 0])
+    assert fun.margins_wall_s == 0.0
+
+
+def test_margin_constraints_penalise_violations_only() -> None:
+    """With MarginLimits(): the PD default is unpenalised (same cost as without the option);
+    a candidate below the gain-margin limit gets weight (1 + V) added; an unstable
+    linearization more; an invalid candidate keeps its invalid cost."""
+    lim = MarginLimits()
+    off = make_cost(PID_SPACE, PID_BASE, t_end_s=0.5).evaluate(PID_X)
+    fun = make_cost(PID_SPACE, PID_BASE, t_end_s=0.5, margin_limits=lim)
+    assert len(fun.margin_plants) == 33 and fun.margin_plants[0][0] == 'nominal'
+    ev = fun.evaluate(np.vstack([PID_X, [[np.nan, 0.2]]]))
+    pen = ev.margin_penalty
+    assert pen is not None
+    np.testing.assert_array_equal(ev.member_cost[:3], off.member_cost)
+    np.testing.assert_array_equal(ev.cost[:3], off.cost + pen[:3])
+    assert pen[0] == 0.0 and ev.cost[0] == off.cost[0]
+    assert lim.weight < pen[1] < pen[2] <= 5.0 * lim.weight
+    at = [m for _, m in margins_at_plants(fun.config_for(PID_X[1]))]
+    assert pen[1] == lim.penalty(at[0], at[1:])
+    assert pen[3] == 0.0 and ev.cost[3] == 2.0 * FAIL
+    assert np.all(np.isfinite(ev.cost)) and fun.margins_wall_s > 0.0
+
+
+def test_margin_constraints_grade_the_phase_margin_in_the_cost() -> None:
+    """T1-FLC: worst-corner phase margin 33.5 deg (Ka 11 V) is penalised less than 1.0 deg
+    (Ka 16 V); the penalties are those of the margin module on the given margin plants."""
+    space = SearchSpace([Variable('Ka', 1.0, 100.0)])
+    base = ControllerConfig(controller_type='t1')
+    lim = MarginLimits()
+    fun = make_cost(space, base, t_end_s=0.3, margin_limits=lim)
+    pen = fun.evaluate(np.array([[11.0], [16.0]])).margin_penalty
+    assert pen is not None and lim.weight < pen[0] < pen[1]
+    # only the nominal plant: both meet the 35 deg corner limit there, Ka 16 not the 45 deg one
+    nominal = [('nominal', PlantParams.nominal())]
+    one = make_cost(space, base, t_end_s=0.3, margin_limits=lim, margin_plants=nominal)
+    pen1 = one.evaluate(np.array([[11.0], [16.0]])).margin_penalty
+    assert pen1 is not None and pen1[1] > pen1[0]
+    with pytest.raises(TunerError, match=r'margin_plants\[0\]=1 is not'):
+        make_cost(space, base, margin_limits=lim, margin_plants=[1])  # type: ignore[list-item]
+    with pytest.raises(TunerError, match='margin_limits must be MarginLimits'):
+        make_cost(space, base, margin_limits=35.0)  # type: ignore[arg-type]

@@ -5,7 +5,7 @@ and ``from_params`` start from when no gains are given) and every controller par
 under ``src/*/config/`` (none at the time of writing; a new one is picked up here).
 
 Each runs a 0.1 m step on ``PlantParams.nominal()`` (scalar loop, 1 ms, 3 s) and its
-linearization (``ca_tuner.evaluation.analysis.loop_tf``: surface slopes at the origin, plant at the
+linearization (``ca_tuner.scoring.margins.loop_tf``: surface slopes at the origin, plant at the
 operating point, half-period ZOH delay) must have the classical margins.
 """
 
@@ -19,7 +19,7 @@ import pytest
 
 from ca_tuner.scoring.closed_loop import simulate_scalar
 from ca_tuner.scoring.profile import Profile
-from ca_tuner.evaluation.analysis import loop_tf
+from ca_tuner.scoring.margins import loop_tf
 from ca_tuner.scoring.metrics import step_metrics
 from ca_tuner.tuning.offline import load_params_yaml
 from it2flc_controller import CONTROLLER_TYPES, ControllerConfig

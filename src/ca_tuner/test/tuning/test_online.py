@@ -54,6 +54,37 @@ def test_online_resume_equals_uninterrupted(tmp_path: Path) -> None:
     assert summary['best_cost'] == min(e['cost'] for e in summary['episodes'])
 
 
+@pytest.mark.parametrize('method', ['de', 'random', 'cmaes', 'bo'])
+def test_online_resume_equals_uninterrupted_every_method(tmp_path: Path, method: str) -> None:
+    """Each method, killed mid-generation and resumed, ends where the uninterrupted run does
+    (the same episodes, the same result) and re-runs only the interrupted episode."""
+    ref = OnlineTuning(SPACE, tmp_path / 'ref', _Fake(), ca_kwargs=CA, method=method)
+    expected = ref.run()
+    fake = _Fake(fail_at=6)  # generation 1, candidate 2 (DE: 1, 1 of its 5)
+    with pytest.raises(KeyboardInterrupt):
+        OnlineTuning(SPACE, tmp_path / 'run', fake, ca_kwargs=CA, method=method).run()
+    again = _Fake()
+    resumed = OnlineTuning(SPACE, tmp_path / 'run', again, ca_kwargs=CA, method=method)
+    result = resumed.run()
+    assert resumed.resumed and again.calls[0] == divmod(6, 5 if method == 'de' else 4)
+    assert len(fake.calls) + len(again.calls) == expected.nfev == result.nfev
+    assert result.nfev == (15 if method == 'de' else 16)  # DE: 3 x 5, scipy's smallest
+    np.testing.assert_array_equal(result.x, expected.x)
+    assert result.fun == expected.fun and result.history == expected.history
+    assert [r.x for r in resumed.records if r.generation == 3] == \
+        [r.x for r in ref.records if r.generation == 3]
+    assert resumed.summary(result)['method'] == method
+
+
+def test_online_checkpoint_of_another_method_refused(tmp_path: Path) -> None:
+    """A run folder holding a CA checkpoint does not resume as CMA-ES (and vice versa)."""
+    OnlineTuning(SPACE, tmp_path, _Fake(), ca_kwargs=CA).run()
+    with pytest.raises(TunerError, match="written by method 'ca', not 'cmaes'"):
+        OnlineTuning(SPACE, tmp_path, _Fake(), ca_kwargs=CA, method='cmaes').run()
+    with pytest.raises(TunerError, match="method 'pso' is not one of"):
+        OnlineTuning(SPACE, tmp_path / 'x', _Fake(), ca_kwargs=CA, method='pso')
+
+
 def test_online_parallel_workers_use_every_axis(tmp_path: Path) -> None:
     """With two workers, one generation's episodes are spread over both."""
     workers: set[int] = set()

@@ -13,7 +13,7 @@ from ca_tuner.tuning import settings
 from ca_tuner.tuning.episode_monitor import SafetyLimits
 from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, POSITIVE, Invalid, candidate_values,
                                       check_settings, gains_locked_reason, plain_params,
-                                      retry_invalid, safety_limits)
+                                      retry_invalid, safety_limits, solver_kwargs)
 
 
 def _defaults(**changes: Any) -> dict[str, Any]:
@@ -32,6 +32,21 @@ def test_defaults_are_valid() -> None:
     assert s['namespaces'] == ['']
     assert s['space'].names == ('kp', 'kd', 'ka')
     assert safety_limits(s) == SafetyLimits()
+
+
+def test_method_and_solver_kwargs() -> None:
+    """method: ca by default, every method accepted, an unknown one named; the solver
+    keywords carry the CA's options only for the CA."""
+    s = check_settings(_defaults())
+    assert s['method'] == 'ca'
+    assert solver_kwargs(s, [[5.0, 0.1, 12.0]]) == {
+        'population': 20, 'iterations': 50, 'rng': 0, 'x0': [[5.0, 0.1, 12.0]],
+        'alpha': 0.3, 'beta': 0.5, 'acceptance': 0.35}
+    for method in ('de', 'random', 'cmaes', 'bo'):
+        kw = solver_kwargs(check_settings(_defaults(method=method, seed=4)))
+        assert kw == {'population': 20, 'iterations': 50, 'rng': 4, 'x0': None}
+    with pytest.raises(TunerError, match="method 'pso' is not one of"):
+        check_settings(_defaults(method='pso'))
 
 
 def test_namespaces_normalized_and_distinct() -> None:

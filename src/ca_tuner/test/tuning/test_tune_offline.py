@@ -57,6 +57,26 @@ def test_resume_equals_uninterrupted(tmp_path: Path) -> None:
     assert da['best']['nfev'] == db['best']['nfev']
 
 
+@pytest.mark.parametrize('method', ['de', 'random', 'cmaes', 'bo'])
+def test_every_method_resumes_to_the_uninterrupted_result(tmp_path: Path, method: str) -> None:
+    """--method M: stop after 2 generations, --resume: the uninterrupted result, bit for bit;
+    the same seed gives the same result, and the run starts from the base gains."""
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    args = [*TINY, '--no-plots', '--seed', '3', '--vars', 'Kp,Ka', '--method', method]
+    assert main(['--out', str(a), *args]) == 0
+    assert main(['--out', str(b), *args, '--stop-after', '2']) == 0
+    ckpt = json.loads((b / 'checkpoint.json').read_text())
+    assert ckpt['settings']['method'] == method == ckpt['ca']['method']
+    assert main(['--out', str(b), '--resume', '--no-plots', '--no-progress']) == 0
+    da, db = _json(a), _json(b)
+    assert da['method'] == db['method'] == method
+    assert da['best'] == db['best']
+    assert [g['best_cost'] for g in da['generations']] == \
+        [g['best_cost'] for g in db['generations']]
+    assert [g['nfev'] for g in da['generations']] == [g['nfev'] for g in db['generations']]
+    assert da['best']['nfev'] <= 24
+
+
 def test_robust_mode_reports_every_corner(tmp_path: Path) -> None:
     """--mode worst scores over the 32 corners and reports the best's metrics on each."""
     out = tmp_path / 'w'
@@ -103,6 +123,8 @@ def test_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 def test_argparse_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     """Unknown options and bad choices are argparse errors (exit 2)."""
     assert main(['--mode', 'median']) == 2
+    assert main(['--method', 'nelder']) == 2
+    assert "invalid choice: 'nelder'" in capsys.readouterr().err
     assert main(['--frobnicate']) == 2
     assert 'usage' in capsys.readouterr().err
 

@@ -59,7 +59,7 @@ _FUZZY_GAINS = {'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
 #: Designed on the nominal linearization (``pneu_plant_sim.linear.plant_tf`` at
 #: ``PlantParams.nominal()``: G = 1723.1 / ((tau_v s + 1) s (s^2 + 36.65 s + 2055.8)) m/V,
 #: an integrator with the lightly damped pneumatic mode at 45.3 rad/s, zeta 0.40, which bounds
-#: the gain) with the loop of ``ca_tuner.evaluation.analysis.loop_tf`` (tau_d = 2 ms,
+#: the gain) with the loop of ``ca_tuner.scoring.margins.loop_tf`` (tau_d = 2 ms,
 #: derivative on the measurement, half-period ZOH delay at 1 kHz) and
 #: ``pneu_plant_sim.linear.margins``: a grid kp 5..60 V/m x kd 0..1 V s/m (ka = 1) kept the
 #: points with GM >= 6 dB and PM >= 45 deg, then a 0.1 m step on the nonlinear nominal plant

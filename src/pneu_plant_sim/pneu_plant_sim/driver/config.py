@@ -15,7 +15,8 @@ from typing import Any
 
 from ..disturbance import Disturbance
 from ..errors import PlantError
-from ..params import FIELD_NAMES, PARAM_RANGES, PARAM_UNITS, PlantParams
+from ..params import (
+    FIELD_NAMES, FRICTION_FIELDS, PARAM_RANGES, PARAM_UNITS, VALVE_EFFECT_FIELDS, PlantParams)
 from ..sensor import SensorModel
 
 __all__ = ['CLOCK_MODES', 'NODE_PARAMS', 'SENSOR_FIELDS', 'SimConfig', 'parameter_table']
@@ -63,8 +64,10 @@ def parameter_table() -> Iterator[tuple[str, Any, tuple[float, float] | None, st
         yield name, default, rng, text
     nominal = PlantParams.nominal()
     for name in FIELD_NAMES:
+        effect = (' (optional effect, off by default: package README, "Optional plant '
+                  'effects")' if name in FRICTION_FIELDS + VALVE_EFFECT_FIELDS else '')
         yield (f'plant.{name}', float(getattr(nominal, name)), PARAM_RANGES[name],
-               f'plant parameter {name} [{PARAM_UNITS[name]}]')
+               f'plant parameter {name} [{PARAM_UNITS[name]}]{effect}')
     for name in SENSOR_FIELDS:
         yield f'noise.{name}', 0.0, (0.0, 1e9), f'sensor model {name} (SI)'
 

@@ -1,0 +1,147 @@
+"""The optimization methods by name, behind one ask/tell interface and one driver loop.
+
+=========  ==========================================================================
+``ca``     :class:`~ca_tuner.optim.ca.CulturalAlgorithm` (the default)
+``de``     :class:`~ca_tuner.optim.baselines.DifferentialEvolution` (scipy)
+``random`` :class:`~ca_tuner.optim.baselines.RandomSearch`
+``cmaes``  :class:`~ca_tuner.optim.cma.CMAES` (the ``cmaes`` package)
+``bo``     :class:`~ca_tuner.optim.bo.BayesianOptimization` (optuna's TPE)
+=========  ==========================================================================
+
+Every method takes ``space``, ``population`` (candidates per batch), ``iterations`` (batches
+after the first; budget ``population * (iterations + 1)``), ``target``, ``rng`` and ``x0``;
+the CA also takes ``alpha``, ``beta``, ``acceptance``, ``competitions``, ``bounds_handling``,
+CMA-ES ``sigma0``, BO ``n_startup``. Every solver's ``state_dict()`` names its ``method``
+(a checkpoint without it is a CA one), and :func:`solver_from_state` rebuilds the right one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from ca_tuner.errors import TunerError
+from ca_tuner.optim.common import FunBatch, Solver, evaluate_batch
+from ca_tuner.optim.space import SearchSpace
+from ca_tuner.records import TuneResult
+
+__all__ = ['CA_ONLY', 'METHODS', 'check_method', 'make_solver', 'optimize', 'solver_class',
+           'solver_from_state']
+
+#: the method names, the default first
+METHODS = ('ca', 'de', 'random', 'cmaes', 'bo')
+
+#: keywords only the CA takes
+CA_ONLY = ('alpha', 'beta', 'acceptance', 'competitions', 'bounds_handling')
+
+
+def check_method(method: Any) -> str:
+    """``method`` if it is one of :data:`METHODS`, else :class:`TunerError` naming it."""
+    if not isinstance(method, str) or method not in METHODS:
+        msg = f'method {method!r} is not one of {list(METHODS)!r}'
+        raise TunerError(msg)
+    return method
+
+
+def solver_class(method: str) -> Any:
+    """The solver class of ``method`` (imported on first use)."""
+    method = check_method(method)
+    if method == 'ca':
+        from ca_tuner.optim.ca import CulturalAlgorithm
+        return CulturalAlgorithm
+    if method in ('de', 'random'):
+        from ca_tuner.optim.baselines import DifferentialEvolution, RandomSearch
+        return DifferentialEvolution if method == 'de' else RandomSearch
+    if method == 'cmaes':
+        from ca_tuner.optim.cma import CMAES
+        return CMAES
+    from ca_tuner.optim.bo import BayesianOptimization
+    return BayesianOptimization
+
+
+def make_solver(method: str, space: SearchSpace, **kw: Any) -> Solver:
+    """A new solver of ``method`` over ``space`` with the keywords ``kw`` (module docstring).
+
+    Raises
+    ------
+    TunerError
+        Unknown method, or a keyword the method does not take (named).
+    """
+    cls = solver_class(method)
+    if method != 'ca':
+        extra = sorted(k for k in kw if k in CA_ONLY)
+        if extra:
+            msg = f'method {method!r} does not take the CA keyword(s) {extra!r}'
+            raise TunerError(msg)
+    try:
+        solver: Solver = cls(space, **kw)
+    except TypeError as err:
+        msg = f'method {method!r}: {err}'
+        raise TunerError(msg) from err
+    return solver
+
+
+def solver_from_state(state: Mapping[str, Any]) -> Solver:
+    """The solver a ``state_dict()`` describes (``method``, default ``'ca'``), resumed."""
+    if not isinstance(state, Mapping):
+        msg = f'a checkpoint must be a mapping, got {type(state).__name__}'
+        raise TunerError(msg)
+    solver: Solver = solver_class(state.get('method', 'ca')).from_state(state)
+    return solver
+
+
+def optimize(
+    fun_batch: FunBatch,
+    space: SearchSpace,
+    *,
+    method: str | None = None,
+    callback: Callable[[TuneResult], bool | None] | None = None,
+    checkpoint: Callable[[dict[str, Any]], None] | None = None,
+    state: Mapping[str, Any] | None = None,
+    **kw: Any,
+) -> TuneResult:
+    """Minimize ``fun_batch`` over ``space`` with ``method`` (default ``'ca'``).
+
+    The loop of :func:`ca_tuner.optim.ca.optimize` for every method: ask, evaluate, tell,
+    ``checkpoint(state_dict)`` after every tell, ``callback(result)`` after every batch
+    (True stops the run, message ``'stopped by callback'``).
+
+    Parameters
+    ----------
+    fun_batch : callable
+        ``fun_batch(x) -> costs``, x (k, n) in external units, costs (k,).
+    space : SearchSpace
+        Decision variables and bounds.
+    method : str, optional
+        One of :data:`METHODS`; with ``state`` it must be the checkpoint's method (default:
+        the checkpoint's; without ``state``: ``'ca'``).
+    callback, checkpoint : callable, optional
+        As above.
+    state : mapping, optional
+        Resume from a checkpoint; then ``kw`` must be empty and ``space`` the checkpoint's.
+    **kw
+        Keywords of the method's solver (see :func:`make_solver`).
+    """
+    if state is not None:
+        if kw:
+            msg = f'optimize(state=...) takes no solver keywords, got {sorted(kw)!r}'
+            raise TunerError(msg)
+        stored = state.get('method', 'ca') if isinstance(state, Mapping) else None
+        if method is not None and check_method(method) != stored:
+            msg = (f'the checkpoint was written by method {stored!r}, not {method!r}: resume '
+                   f'it with method {stored!r} or start anew')
+            raise TunerError(msg)
+        solver = solver_from_state(state)
+        if solver.space != space:
+            msg = f'checkpoint space {solver.space!r} differs from {space!r}'
+            raise TunerError(msg)
+    else:
+        solver = make_solver('ca' if method is None else method, space, **kw)
+    while not solver.done:
+        x = solver.ask()
+        solver.tell(x, evaluate_batch(fun_batch, x))
+        if checkpoint is not None:
+            checkpoint(solver.state_dict())
+        if callback is not None and not solver.done and callback(solver.result()) is True:
+            solver.stop('stopped by callback')
+    return solver.result()
