@@ -92,8 +92,8 @@ from ca_tuner.optim.common import (
     check_float,
     check_int,
     clean_costs,
-    evaluate_batch,
     make_result,
+    run_solver,
     to_rng,
 )
 from ca_tuner.optim.space import SearchSpace
@@ -475,16 +475,6 @@ def optimize(
             msg = f'optimize(state=...) takes no solver keywords, got {sorted(kw)!r}'
             raise TunerError(msg)
         solver = CulturalAlgorithm.from_state(state)
-        if solver.space != space:
-            msg = f'checkpoint space {solver.space!r} differs from {space!r}'
-            raise TunerError(msg)
     else:
         solver = CulturalAlgorithm(space, **kw)
-    while not solver.done:
-        x = solver.ask()
-        solver.tell(x, evaluate_batch(fun_batch, x))
-        if checkpoint is not None:
-            checkpoint(solver.state_dict())
-        if callback is not None and not solver.done and callback(solver.result()) is True:
-            solver.stop('stopped by callback')
-    return solver.result()
+    return run_solver(solver, space, fun_batch, callback, checkpoint)

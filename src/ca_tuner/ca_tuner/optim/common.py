@@ -17,7 +17,7 @@ from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
 
 __all__ = ['PENALTY_COST', 'FunBatch', 'Solver', 'check_float', 'check_int', 'clean_costs',
-           'evaluate_batch', 'make_result', 'to_rng']
+           'evaluate_batch', 'make_result', 'run_solver', 'to_rng']
 
 #: Cost that replaces a non-finite cost (NaN, +-inf) returned by the cost function.
 PENALTY_COST = 1e300
@@ -148,3 +148,28 @@ def evaluate_batch(fun_batch: FunBatch, x: NDArray[np.float64]) -> NDArray[np.fl
                f'batch of shape {x.shape!r}, got shape {arr.shape!r}')
         raise TunerError(msg)
     return arr
+
+
+def run_solver(solver: Solver, space: SearchSpace, fun_batch: FunBatch,
+               callback: Callable[[TuneResult], bool | None] | None = None,
+               checkpoint: Callable[[dict[str, Any]], None] | None = None) -> TuneResult:
+    """The run loop of every method: ask, evaluate, tell, ``checkpoint(state_dict)`` after
+    every tell, ``callback(result)`` after every batch (True stops the run, message
+    ``'stopped by callback'``); the final result.
+
+    Raises
+    ------
+    TunerError
+        ``solver`` (e.g. one resumed from a checkpoint) searches another space than ``space``.
+    """
+    if solver.space != space:
+        msg = f'checkpoint space {solver.space!r} differs from {space!r}'
+        raise TunerError(msg)
+    while not solver.done:
+        x = solver.ask()
+        solver.tell(x, evaluate_batch(fun_batch, x))
+        if checkpoint is not None:
+            checkpoint(solver.state_dict())
+        if callback is not None and not solver.done and callback(solver.result()) is True:
+            solver.stop('stopped by callback')
+    return solver.result()

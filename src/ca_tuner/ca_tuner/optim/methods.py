@@ -21,7 +21,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from ca_tuner.errors import TunerError
-from ca_tuner.optim.common import FunBatch, Solver, evaluate_batch
+from ca_tuner.optim.common import FunBatch, Solver, run_solver
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
 
@@ -132,16 +132,6 @@ def optimize(
                    f'it with method {stored!r} or start anew')
             raise TunerError(msg)
         solver = solver_from_state(state)
-        if solver.space != space:
-            msg = f'checkpoint space {solver.space!r} differs from {space!r}'
-            raise TunerError(msg)
     else:
         solver = make_solver('ca' if method is None else method, space, **kw)
-    while not solver.done:
-        x = solver.ask()
-        solver.tell(x, evaluate_batch(fun_batch, x))
-        if checkpoint is not None:
-            checkpoint(solver.state_dict())
-        if callback is not None and not solver.done and callback(solver.result()) is True:
-            solver.stop('stopped by callback')
-    return solver.result()
+    return run_solver(solver, space, fun_batch, callback, checkpoint)
