@@ -6,7 +6,7 @@ from __future__ import annotations
 import signal
 from typing import Any
 
-from pneu_msgs.msg import ActuatorState, PositionSetpoint
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 from rclpy.qos import QoSProfile
 
 FLAG = ActuatorState.STATUS_COMMANDERS
@@ -24,6 +24,9 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     # reliable and deep: the one state that flags the reset must not be lost
     node.create_subscription(ActuatorState, 'state', states.append, QoSProfile(depth=10000))
     pub = node.create_publisher(PositionSetpoint, 'setpoint', QoSProfile(depth=10))
+    diags: list[ControllerState] = []
+    node.create_subscription(ControllerState, 'controller_state', diags.append,
+                             QoSProfile(depth=10000))
 
     def at(position: float) -> bool:
         pub.publish(PositionSetpoint(position=position))  # again until every one has it
@@ -43,6 +46,9 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     assert all(s.status & FLAG for s in window)
     assert all(abs(s.spool_position) < 1e-6 for s in window[20:]), \
         max(abs(s.spool_position) for s in window[20:])
+    # the controllers say so too (checked once a second), in their diagnostics and log
+    probe.wait_until(lambda: any(d.command_publishers == 2 for d in diags[-200:]), 10.0,
+                     'controller_state.command_publishers == 2')
     second.send_signal(signal.SIGINT)
     assert second.wait(timeout=10.0) == 0
     n = len(states)
@@ -53,6 +59,11 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     assert resumed.sequence == states[k - 1].sequence + 1  # none lost in between
     assert resumed.status & ActuatorState.STATUS_RESET
     probe.wait_until(lambda: at(-0.05), 30.0, 'the first controller moves the axis again')
+    probe.wait_until(lambda: diags[-1].command_publishers == 1, 10.0,
+                     'controller_state.command_publishers back to 1')
+    assert diags[-1].setpoint_publishers == 1  # this test's node
+    assert 'another node publishes valve_command' in spawn.log('controller_a')
+    assert 'only commander on valve_command again' in spawn.log('controller_a')
     log = spawn.log('plant')
     assert 'publishers on /valve_command' in log and '/controller_b' in log, log[-2000:]
     assert 'one commander again' in log

@@ -29,13 +29,15 @@ from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, Valv
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
 from pneu_util.stamps import stamp_ns
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from .control.config import CHOICES, PARAM_RANGES, ControllerConfig
 from .errors import FuzzyError
-from .supervisor import LOCKED_PARAMS, NODE_PARAMS, SAFE_REASON_TEXT, LoopSupervisor, SafeReason
+from .supervisor import (LOCKED_PARAMS, NODE_PARAMS, SAFE_REASON_TEXT, LoopSupervisor, SafeReason,
+                         SharedTopics)
 
 __all__ = ['ControllerNode', 'main']
 
@@ -90,6 +92,9 @@ class ControllerNode(Node):
                                     gains_locked=locked)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(limits['stale_timeout_s'], self._on_stale_timer)
+        self._sp_topic = self.resolve_topic_name('setpoint')
+        self._shared = SharedTopics(self.get_fully_qualified_name())
+        self.create_timer(1.0, self._on_graph_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'controller: {config.controller_type}, kp={config.kp} '
                                f'kd={config.kd} ka={config.ka} k_pf={config.k_pf}')
         if locked:
@@ -182,6 +187,17 @@ class ControllerNode(Node):
         if self._loop.on_watchdog(now.nanoseconds):
             self._publish_safe(type(self._cmd.header)(stamp=now.to_msg()),
                                SafeReason.STALE_STATE)
+
+    @quiet_after_shutdown
+    def _on_graph_timer(self) -> None:
+        """Once a second: who else publishes on the command and setpoint topics."""
+        def nodes(topic: str) -> list[str]:
+            return [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                    for i in self.get_publishers_info_by_topic(topic)]
+        for note in self._shared.update(nodes(self._cmd_pub.topic_name), nodes(self._sp_topic)):
+            self.get_logger().warn(note)
+        self._diag.command_publishers = self._shared.command_publishers
+        self._diag.setpoint_publishers = self._shared.setpoint_publishers
 
     def on_shutdown(self) -> None:
         """On the way out: a last 0 V command (the closed valve), with the reason."""

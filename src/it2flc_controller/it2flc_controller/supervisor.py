@@ -300,3 +300,53 @@ class LoopSupervisor:
         """Forget the controller's filter and integrator states (and its time origin)."""
         self._core.reset()
         self._t_ref_ns = None
+
+
+class SharedTopics:
+    """Who else publishes on a controller's command and setpoint topics (ROS-free).
+
+    The node hands in, about once a second, the nodes publishing on its ``valve_command`` topic
+    (itself included) and on its ``setpoint`` topic; :meth:`update` returns the warnings to log,
+    one per change of the situation (a second commander appears, a second setpoint source
+    appears, and when either is gone again), so that a steady conflict is said once, not every
+    second.
+
+    Examples
+    --------
+    >>> t = SharedTopics('/axis1/controller')
+    >>> t.update(['/axis1/controller'], ['/tuner'])
+    []
+    >>> print(t.update(['/axis1/controller', '/axis1/controller_b'], ['/tuner'])[0][:61])
+    another node publishes valve_command: ['/axis1/controller_b']
+    >>> t.command_publishers, t.setpoint_publishers
+    (2, 1)
+    """
+
+    def __init__(self, own_name: str) -> None:
+        self.own_name = own_name
+        #: nodes publishing on the command topic, this controller included
+        self.command_publishers = 1
+        #: nodes publishing on the setpoint topic
+        self.setpoint_publishers = 0
+        self._others: tuple[str, ...] = ()
+        self._sources: tuple[str, ...] = ()
+
+    def update(self, command_nodes: list[str], setpoint_nodes: list[str]) -> list[str]:
+        """The node names (``namespace/name``) on both topics now; the warnings to log."""
+        others = tuple(sorted(n for n in set(command_nodes) if n != self.own_name))
+        sources = tuple(sorted(set(setpoint_nodes)))
+        self.command_publishers = len(others) + 1
+        self.setpoint_publishers = len(sources)
+        notes = []
+        if others != self._others:
+            notes.append(f'another node publishes valve_command: {list(others)}; the valve '
+                         'driver refuses every command while it does' if others else
+                         'this controller is the only commander on valve_command again')
+        if (len(sources) > 1) != (len(self._sources) > 1) or (len(sources) > 1
+                                                             and sources != self._sources):
+            notes.append(f'{len(sources)} nodes publish setpoint: {list(sources)}; the last '
+                         'message wins' if len(sources) > 1 else
+                         'one setpoint source again')
+        self._others, self._sources = others, sources
+        return notes
+

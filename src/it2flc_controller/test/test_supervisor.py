@@ -224,3 +224,23 @@ def test_supervisor_gains_locked_refuses_every_config_change():
     for k in range(1, 20):
         y = 0.002 * k
         assert state(locked, T0 + k * MS, y).output == ref.step(k * MS * 1e-9, 0.1, y, P0, P0)
+
+
+def test_shared_topics_warns_once_per_change() -> None:
+    """A second commander or setpoint source is said when it appears and when it is gone."""
+    from it2flc_controller.supervisor import SharedTopics
+
+    t = SharedTopics('/a/controller')
+    assert t.update(['/a/controller'], ['/a/tuner']) == []
+    assert (t.command_publishers, t.setpoint_publishers) == (1, 1)
+    notes = t.update(['/a/controller', '/a/other'], ['/a/tuner', '/a/replay_bag'])
+    assert notes == ["another node publishes valve_command: ['/a/other']; the valve driver "
+                     'refuses every command while it does',
+                     "2 nodes publish setpoint: ['/a/replay_bag', '/a/tuner']; the last message "
+                     'wins']
+    assert (t.command_publishers, t.setpoint_publishers) == (2, 2)
+    assert t.update(['/a/other', '/a/controller'], ['/a/replay_bag', '/a/tuner']) == []
+    assert t.update(['/a/controller'], ['/a/tuner']) == [
+        'this controller is the only commander on valve_command again',
+        'one setpoint source again']
+    assert t.update(['/a/controller'], []) == []  # no setpoint source is not a conflict

@@ -14,6 +14,8 @@ bool saturated               # true if the command was clipped to the output lim
 uint8 safe_reason            # why the command was forced to 0 V, see SAFE_* below (0: normal step)
 uint32 fault_count           # number of steps forced to 0 V since the node started
 uint32 refused_setpoints     # number of setpoints refused (NaN/inf or beyond the position limit) since start
+uint16 command_publishers    # nodes publishing on this controller's valve_command topic, itself included (over 1: another commander, the valve driver refuses them all); checked once a second
+uint16 setpoint_publishers   # nodes publishing on this controller's setpoint topic (over 1: several setpoint sources); checked once a second
 uint8 SAFE_NONE = 0
 uint8 SAFE_NO_SETPOINT = 1       # no setpoint received yet
 uint8 SAFE_STALE_STATE = 2       # no state within the stale-state timeout, or one stamped further than it from now (past or future)
