@@ -21,9 +21,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from it2flc_controller import BatchController, Controller, ControllerConfig
-from it2flc_controller import fls_from_config
-from it2flc_controller import ekm_reduce, km_reduce, switch_reduce
+from it2flc_controller import (
+    BatchController,
+    Controller,
+    ControllerConfig,
+    ekm_reduce,
+    fls_from_config,
+    km_reduce,
+    switch_reduce,
+)
 from it2flc_controller.fuzzy.compiled import compiled_eval_batch, stack_compiled
 
 P0 = 3.7e5

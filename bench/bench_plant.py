@@ -23,8 +23,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from pneu_plant_sim.integrate import (
-    PlantStepper, choose_substeps, simulate, step_batch)
+from pneu_plant_sim.integrate import PlantStepper, choose_substeps, simulate, step_batch
 from pneu_plant_sim.model import X, initial_state, project, rhs
 from pneu_plant_sim.params import PlantParams, sample, stack
 
@@ -152,8 +151,8 @@ def main() -> None:
         fd = np.zeros(nb)
         step_batch(x, uu, fd, b, DT, n_sub_b, out=x)
         reps = 2000 if nb == 1 else 300
-        wall = best_of(lambda: [step_batch(x, uu, fd, b, DT, n_sub_b, out=x)
-                                for _ in range(reps)])
+        wall = best_of(lambda: [step_batch(x, uu, fd, b, DT, n_sub_b, out=x)  # noqa: B023
+                                for _ in range(reps)])  # noqa: B023 - timed in this pass
         print(f'step_batch B={nb:3d}: {wall / reps * 1e6:8.1f} us per call (1 ms period)')
     st = PlantStepper(nom)
     wall = best_of(lambda: [st.step(1.0) for _ in range(3000)])

@@ -45,9 +45,10 @@ def _axis(group: ProcessGroup, mode: str, executor: str, clock_period: float = 0
 def lockstep_speedup(executor: str, seconds: float, clock_period: float = 0.01) -> float:
     """Simulated seconds per wall second over ``seconds`` of wall time."""
     import rclpy
-    from pneu_msgs.msg import ActuatorState, PositionSetpoint
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    from pneu_msgs.msg import ActuatorState, PositionSetpoint
 
     with tempfile.TemporaryDirectory() as tmp:
         group = ProcessGroup(Path(tmp))
@@ -85,9 +86,10 @@ def lockstep_speedup(executor: str, seconds: float, clock_period: float = 0.01) 
 def realtime_latency(executor: str, seconds: float) -> dict[str, float]:
     """Latency p50/p99/max [ms] and missed cycles at 1 kHz real time."""
     import rclpy
-    from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
 
     with tempfile.TemporaryDirectory() as tmp:
         group = ProcessGroup(Path(tmp))
@@ -148,12 +150,12 @@ def composed(mode: str, seconds: float) -> dict[str, float]:
     """
     import numpy as np
     import rclpy
-    from pneu_msgs.msg import PositionSetpoint, ValveCommand
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import qos_profile_sensor_data
 
     from it2flc_controller.node import ControllerNode
+    from pneu_msgs.msg import PositionSetpoint, ValveCommand
     from pneu_plant_sim.node import PlantSimNode
 
     rclpy.init()

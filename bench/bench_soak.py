@@ -87,7 +87,7 @@ def main() -> int:
           f'its own process ({rec_out.strip().splitlines()[-1] if rec_out.strip() else "?"})')
     print(f'{"period":>8} {"commands":>9} {"ticks":>7} {"unanswered":>11} {"p50 ms":>8} '
           f'{"p99 ms":>8} {"max ms":>8}')
-    for i, (span, n, p50, p99, mx, ticks, late) in enumerate(reports):
+    for i, (_span, n, p50, p99, mx, ticks, late) in enumerate(reports):
         print(f'{i + 1:>8} {n:>9} {ticks:>7} {late:>11} {float(p50):>8.3f} {float(p99):>8.3f} '
               f'{float(mx):>8.3f}')
     if reports:

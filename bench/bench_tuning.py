@@ -23,9 +23,9 @@ import numpy as np
 
 from ca_tuner.optim.ca import CulturalAlgorithm
 from ca_tuner.scoring.closed_loop import simulate_closed_loop, simulate_scalar
-from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.cost import make_cost
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import offline_space
 from it2flc_controller import ControllerConfig
 

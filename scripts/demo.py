@@ -88,8 +88,8 @@ def main() -> int:
 
     from ca_tuner.cli import tune_offline
     from ca_tuner.scoring.closed_loop import simulate_scalar
-    from ca_tuner.scoring.profile import Profile
     from ca_tuner.scoring.metrics import step_metrics
+    from ca_tuner.scoring.profile import Profile
     from it2flc_controller import ControllerConfig
     from pneu_plant_sim.params import PlantParams
 

@@ -10,14 +10,14 @@ differ only in the core loop's time arithmetic (k * dt against stamp differences
 from __future__ import annotations
 
 import pytest
+from ros_harness import lockstep_step_episode
 
 from ca_tuner.bags.io import read_trace
 from ca_tuner.scoring.closed_loop import simulate_scalar
-from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.params import PlantParams
-from ros_harness import lockstep_step_episode
 
 #: a hold of 1 s of sim time before the step: the step setpoint, sent when the reset is
 #: answered, must reach the controller before then (0.67 s of wall time at the 1.5x pace);

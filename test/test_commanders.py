@@ -6,8 +6,9 @@ from __future__ import annotations
 import signal
 from typing import Any
 
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 from rclpy.qos import QoSProfile
+
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 
 FLAG = ActuatorState.STATUS_COMMANDERS
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 
 import pytest
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from it2flc_controller import Controller, ControllerConfig
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 
 S = ControllerState
 

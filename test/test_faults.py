@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from ca_tuner.bags.io import read_trace
 from ca_tuner.errors import BagError
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 
 HERE = Path(__file__).resolve().parent
 S = ControllerState
@@ -117,7 +117,7 @@ def test_invalid_parameter_sets_leave_behaviour_unchanged(spawn, probe) -> None:
         exchange(k)
     assert all(d[-1].safe_reason in (S.SAFE_NONE, S.SAFE_CLOCK_JUMP) for d in diags.values())
     k = 20
-    for trial in range(12):
+    for _ in range(12):
         # one random invalid change mixed with valid-looking ones, sent atomically
         bad = invalid[rng.integers(len(invalid))]
         good = [('kp', float(rng.uniform(1, 20))), ('ka', float(rng.uniform(1, 50)))]
@@ -130,7 +130,8 @@ def test_invalid_parameter_sets_leave_behaviour_unchanged(spawn, probe) -> None:
         for _ in range(2):  # the node keeps controlling between the refused changes
             exchange(k)
             k += 1
-    for k in range(k, k + 100):
+    first = k
+    for k in range(first, first + 100):
         exchange(k)
     stamps = [t0 + j * 1_000_000 for j in range(20, k + 1)]
     assert [cmds['a'][s] for s in stamps] == [cmds['b'][s] for s in stamps]

@@ -46,8 +46,9 @@ class Twins:
     """Feeds the same states to the controllers of ``namespaces``; collects their commands."""
 
     def __init__(self, probe: Any, namespaces: tuple[str, ...]) -> None:
-        from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
         from rclpy.qos import QoSProfile
+
+        from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
 
         self.probe, self.namespaces = probe, namespaces
         node = probe.node

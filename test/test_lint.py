@@ -1,6 +1,7 @@
-"""Lint of the whole tree: ruff (STYLE 4: line length 99, pyflakes and pycodestyle rules), mypy
-(STYLE 4: strict on the cores, settings in mypy.ini) and a repository that stands alone
-(STYLE 16: no reference outside the clone)."""
+"""Lint of the whole tree: ruff (STYLE 4: line length 99; pycodestyle, pyflakes, isort,
+pyupgrade, bugbear and numpydoc docstring rules, see ruff.toml), mypy (STYLE 4: strict on the
+cores, settings in mypy.ini) and a repository that stands alone (STYLE 16: no reference outside
+the clone)."""
 
 from __future__ import annotations
 

@@ -12,10 +12,10 @@ import threading
 import time
 
 import pytest
-from pneu_msgs.msg import ActuatorState, ValveCommand
 from rclpy.qos import QoSProfile
 
 from ca_tuner.ros.episode_node import EpisodeRunner, step_profile
+from pneu_msgs.msg import ActuatorState, ValveCommand
 
 UNCOMMANDED = ActuatorState.STATUS_UNCOMMANDED
 

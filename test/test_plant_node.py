@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from pneu_msgs.msg import ActuatorState, ValveCommand
-from pneu_msgs.srv import Reset
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
+from pneu_msgs.msg import ActuatorState, ValveCommand
+from pneu_msgs.srv import Reset
 from pneu_plant_sim.integrate import PlantStepper
 from pneu_plant_sim.model import initial_state
 from pneu_plant_sim.params import PlantParams

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from ros_harness import executable  # test/ is on sys.path (conftest.py)
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from ca_tuner.bags.io import BagMessages, BagWriter, pneu_typestore, read_messages, stamp_ns
-from ca_tuner.errors import BagError, TunerError
 from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule, replayed_items
-from ros_harness import executable  # test/ is on sys.path (conftest.py)
+from ca_tuner.errors import BagError, TunerError
 
 STORE = pneu_typestore()
 MS = 1_000_000  # [ns]
@@ -100,9 +100,10 @@ def write_commanded(path: Path, voltage: float = 3.0, end_ns: int = 600 * MS) ->
     return path
 
 
-def fake_bag(setpoint_ns: list[int], state_ns: list[int], command_ns: list[int] = []
+def fake_bag(setpoint_ns: list[int], state_ns: list[int], command_ns: list[int] | None = None
              ) -> BagMessages:
     """BagMessages with setpoints/states/commands logged at the given times (values = index)."""
+    command_ns = command_ns or []
     topics: dict[str, list[tuple[int, Any]]] = {
         'setpoint': [(ns, _setpoint(ns, float(i))) for i, ns in enumerate(setpoint_ns)],
         'state': [(ns, _state(ns, float(i))) for i, ns in enumerate(state_ns)],
@@ -333,8 +334,9 @@ def _finish(probe: Any, spawn: Any, proc: Any, label: str) -> str:
 def test_replay_bag_setpoints_values_order_timing(tmp_path: Path, spawn: Any, probe: Any
                                                   ) -> None:
     """The recorded setpoints arrive in order, with their gaps halved by --rate 2.0, restamped."""
-    from pneu_msgs.msg import PositionSetpoint
     from rclpy.qos import QoSProfile
+
+    from pneu_msgs.msg import PositionSetpoint
 
     bag = write_profile(tmp_path / 'run')
     inbox = _subscribe(probe, PositionSetpoint, '/setpoint', QoSProfile(depth=10))
@@ -357,8 +359,9 @@ def test_replay_bag_setpoints_values_order_timing(tmp_path: Path, spawn: Any, pr
 
 def test_replay_bag_namespaced_both_keep_stamps(tmp_path: Path, spawn: Any, probe: Any) -> None:
     """--namespace picks the bag's axis, __ns places the output; -p rate sets the rate."""
-    from pneu_msgs.msg import ActuatorState, PositionSetpoint
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    from pneu_msgs.msg import ActuatorState, PositionSetpoint
 
     bag = write_two_axes(tmp_path / 'two')
     setpoints = _subscribe(probe, PositionSetpoint, '/axis1/setpoint', QoSProfile(depth=10))
@@ -393,8 +396,9 @@ def _live_plant_replay(tmp_path: Path, spawn: Any, probe: Any, args: list[str],
     the live plant's positions [m] from just before the replay until about 0.3 s after it
     (replayed states left out), and the replay's log. Unless ``asked``, no publisher of
     /axis/valve_command may be seen."""
-    from pneu_msgs.msg import ActuatorState, ValveCommand
     from rclpy.qos import QoSProfile, qos_profile_sensor_data
+
+    from pneu_msgs.msg import ActuatorState, ValveCommand
 
     bag = write_commanded(tmp_path / 'commanded')
     spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-r', '__ns:=/axis'],

@@ -16,17 +16,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+from ros_harness import executable  # test/ is on sys.path (conftest.py)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ca_tuner.bags.io import BagWriter, msg_dir, pneu_typestore, read_trace
-from ca_tuner.errors import BagError, TunerError
-from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.bags.score import find_step_time
 from ca_tuner.cli.score_bag import main
+from ca_tuner.errors import BagError, TunerError
 from ca_tuner.records import Trace
-from ros_harness import executable  # test/ is on sys.path (conftest.py)
+from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 
 STORAGES = ['mcap', 'sqlite3']
 TAU_S = 0.1  # time constant of the first-order response [s]

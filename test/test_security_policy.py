@@ -29,7 +29,7 @@ ENCLAVE = {'plant_sim': '/pneu_servo/plant_sim', 'controller': '/pneu_servo/cont
 
 
 def read_policy(path: Path) -> dict[str, dict[str, dict[str, set[str]]]]:
-    """enclave path -> node name -> kind (publish, subscribe, reply, request) -> expressions
+    """Enclave path -> node name -> kind (publish, subscribe, reply, request) -> expressions
     (every profile of the file has ns="/")."""
     policy: dict[str, dict[str, dict[str, set[str]]]] = {}
     root = ET.parse(path).getroot()
@@ -97,9 +97,10 @@ def test_resolve_names() -> None:
 
 def _bag(path: Path) -> Path:
     """A bag of 1 s with setpoints and states (what ``replay_bag --topics both`` replays)."""
+    from rclpy.serialization import serialize_message
+
     from ca_tuner.bags.io import BagWriter
     from pneu_msgs.msg import ActuatorState, PositionSetpoint
-    from rclpy.serialization import serialize_message
 
     writer = BagWriter(path, storage='mcap')
     for k in range(100):

@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 
 from ca_tuner.bags.io import BagWriter
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint
 from pneu_util.early import has_handlers
 
 #: signal -> process gone [s], the bound the suite promises. Before the programs ended with

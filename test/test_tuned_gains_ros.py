@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import json
 
-from ca_tuner.cli import tune_offline
-from ca_tuner.bags.io import read_trace
-from ca_tuner.scoring.metrics import step_metrics
 from ros_harness import lockstep_step_episode
+
+from ca_tuner.bags.io import read_trace
+from ca_tuner.cli import tune_offline
+from ca_tuner.scoring.metrics import step_metrics
 
 #: hold before the step [s of sim time]: see test_closed_loop_ros.py
 STEP_M, RUN_S, HOLD_S = 0.1, 1.0, 1.0

@@ -21,9 +21,17 @@ from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from .control.batch import ENGINES, BatchController, BatchOutput
-    from .control.config import (ANTIWINDUP_STRATEGIES, CHOICES, CONTROLLER_TYPES, DEFAULT_GAINS,
-                                 DERIVATIVE_SOURCES, PARAM_RANGES, ControllerConfig, ParamRange,
-                                 fls_from_config)
+    from .control.config import (
+        ANTIWINDUP_STRATEGIES,
+        CHOICES,
+        CONTROLLER_TYPES,
+        DEFAULT_GAINS,
+        DERIVATIVE_SOURCES,
+        PARAM_RANGES,
+        ControllerConfig,
+        ParamRange,
+        fls_from_config,
+    )
     from .control.controller import Controller, StepOutput
     from .control.surface import control_surface
     from .errors import FuzzyError

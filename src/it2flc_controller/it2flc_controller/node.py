@@ -25,19 +25,26 @@ import math
 import time
 from typing import Any
 
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
-from pneu_util.stamps import stamp_ns
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
+from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.stamps import stamp_ns
+
 from .control.config import CHOICES, PARAM_RANGES, ControllerConfig
 from .errors import FuzzyError
-from .supervisor import (LOCKED_PARAMS, NODE_PARAMS, SAFE_REASON_TEXT, LoopSupervisor, SafeReason,
-                         SharedTopics)
+from .supervisor import (
+    LOCKED_PARAMS,
+    NODE_PARAMS,
+    SAFE_REASON_TEXT,
+    LoopSupervisor,
+    SafeReason,
+    SharedTopics,
+)
 
 __all__ = ['ControllerNode', 'main']
 

@@ -34,10 +34,10 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import fields
 from enum import IntEnum
-from typing import Any, Mapping, NamedTuple
+from typing import Any, NamedTuple
 
 from .control.config import CHOICES, ControllerConfig
 from .control.controller import Controller, StepOutput

@@ -6,8 +6,13 @@ import pytest
 
 from it2flc_controller import Controller, ControllerConfig
 from it2flc_controller.control.controller import StepOutput
-from it2flc_controller.supervisor import (LOCKED_PARAMS, NODE_PARAMS, LoopSupervisor, SafeReason,
-                                         locked_reason)
+from it2flc_controller.supervisor import (
+    LOCKED_PARAMS,
+    NODE_PARAMS,
+    LoopSupervisor,
+    SafeReason,
+    locked_reason,
+)
 
 P0 = 3.0e5
 MS = 1_000_000  # 1 ms [ns]

@@ -32,6 +32,7 @@ def _nodes(context, *args, **kwargs):
 
 
 def generate_launch_description():
+    """plant_sim and controller of one axis, with the launch arguments below."""
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='', description='axis namespace'),
         DeclareLaunchArgument('clock_mode', default_value='realtime',

@@ -131,6 +131,7 @@ class Supervisor:
         self.procs: list[tuple[str, subprocess.Popen[bytes]]] = []
 
     def start(self) -> None:
+        """Start every command, each in its own session (logs to ``log_dir`` if given)."""
         for label, argv in self.commands:
             out = None
             if self.log_dir is not None:
@@ -141,6 +142,7 @@ class Supervisor:
                 start_new_session=True, preexec_fn=die_with_parent)))
 
     def dead(self) -> list[tuple[str, int]]:
+        """``(label, exit code)`` of the processes that have ended."""
         return [(label, p.returncode) for label, p in self.procs if p.poll() is not None]
 
     def stop(self, timeout: float = 5.0) -> list[tuple[str, int]]:

@@ -30,7 +30,7 @@ tests compare the paths too.
 from __future__ import annotations
 
 import math
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -38,8 +38,15 @@ from .disturbance import Disturbance
 from .errors import PlantError
 from .kernels import advance_one, simulate_kernel, step_batch_kernel
 from .model import (
-    N_STATE, flow_stiffness_bound, friction_mode, friction_stiffness_bound, initial_state,
-    project, rhs, stick)
+    N_STATE,
+    flow_stiffness_bound,
+    friction_mode,
+    friction_stiffness_bound,
+    initial_state,
+    project,
+    rhs,
+    stick,
+)
 from .params import ParamArrays, PlantParams, stack
 
 __all__ = [
@@ -60,7 +67,7 @@ H_ACCURACY = 1.0e-4
 #: Largest ``lambda_max h`` allowed on the stiffest pressure mode [-].
 LAMBDA_H = 2.0
 
-ParamsInput = Union[PlantParams, ParamArrays, Sequence[PlantParams]]
+ParamsInput = PlantParams | ParamArrays | Sequence[PlantParams]
 
 
 def choose_substeps(params: PlantParams | ParamArrays, dt: float = DT_DEFAULT) -> int:

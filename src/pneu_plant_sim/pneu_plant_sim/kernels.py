@@ -35,11 +35,38 @@ import numba
 import numpy as np
 
 from .kernel_constants import (
-    K_ALPHA_GAMMA, K_AREA, K_COULOMB, K_DAMPING, K_EFFECTS, K_FLOW_COEFF, K_GAMMA_R_T,
-    K_INV_MASS, K_INV_SUBSONIC_SPAN, K_INV_TAU_V, K_INV_V_STRIBECK, K_LEAK_CONDUCTANCE, K_P_ATM,
-    K_P_CRIT, K_P_SUPPLY, K_R_LIN, K_REG_CURVATURE, K_REG_SLOPE, K_RETRACT_GAIN, K_SPOOL_GAIN,
-    K_STATIC, K_STRIBECK_DROP, K_U_MAX, K_V10, K_V20, K_V_DEAD, K_V_STICK, K_X_LEAK,
-    K_X_OVERLAP, K_X_STOP, K_XV_MAX)
+    K_ALPHA_GAMMA,
+    K_AREA,
+    K_COULOMB,
+    K_DAMPING,
+    K_EFFECTS,
+    K_FLOW_COEFF,
+    K_GAMMA_R_T,
+    K_INV_MASS,
+    K_INV_SUBSONIC_SPAN,
+    K_INV_TAU_V,
+    K_INV_V_STRIBECK,
+    K_LEAK_CONDUCTANCE,
+    K_P_ATM,
+    K_P_CRIT,
+    K_P_SUPPLY,
+    K_R_LIN,
+    K_REG_CURVATURE,
+    K_REG_SLOPE,
+    K_RETRACT_GAIN,
+    K_SPOOL_GAIN,
+    K_STATIC,
+    K_STRIBECK_DROP,
+    K_U_MAX,
+    K_V10,
+    K_V20,
+    K_V_DEAD,
+    K_V_STICK,
+    K_X_LEAK,
+    K_X_OVERLAP,
+    K_X_STOP,
+    K_XV_MAX,
+)
 from .model import FD_MAX, N_STATE
 
 __all__ = ['advance_one', 'rhs_compiled', 'simulate_kernel', 'step_batch_kernel']

@@ -61,19 +61,29 @@ Optional effects of real axes, all off by default (the paper's plant; doc/model.
 from __future__ import annotations
 
 import math
-from typing import Union
 
 import numpy as np
 
 from .errors import PlantError
 from .flow import flow_ratio_factor
 from .kernel_constants import (
-    K_FLOW_COEFF, K_GAMMA_R_T, K_INV_MASS, K_INV_V_STRIBECK, K_LEAK_CONDUCTANCE, K_REG_SLOPE,
-    K_RETRACT_GAIN, K_STRIBECK_DROP, K_V_DEAD, K_X_LEAK, K_XV_MAX, kernel_constants)
+    K_FLOW_COEFF,
+    K_GAMMA_R_T,
+    K_INV_MASS,
+    K_INV_V_STRIBECK,
+    K_LEAK_CONDUCTANCE,
+    K_REG_SLOPE,
+    K_RETRACT_GAIN,
+    K_STRIBECK_DROP,
+    K_V_DEAD,
+    K_X_LEAK,
+    K_XV_MAX,
+    kernel_constants,
+)
 from .params import ParamArrays, PlantParams
 
 #: One parameter set or a batch of them.
-ParamsLike = Union[PlantParams, ParamArrays]
+ParamsLike = PlantParams | ParamArrays
 
 __all__ = [
     'FD_MAX',

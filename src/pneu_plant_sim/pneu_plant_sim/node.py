@@ -14,10 +14,6 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from pneu_msgs.msg import ActuatorState, ValveCommand
-from pneu_msgs.srv import Reset
-from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
-from pneu_util.stamps import stamp_msg, stamp_ns
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -25,9 +21,14 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from pneu_msgs.msg import ActuatorState, ValveCommand
+from pneu_msgs.srv import Reset
+from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.stamps import stamp_msg, stamp_ns
+
 from .driver import LOCKSTEP_TICK_S, LatencyStats, Lockstep, SimAxis, SimConfig, parameter_table
 from .errors import PlantError
-from .model import P1, P2, V, X, XV
+from .model import P1, P2, XV, V, X
 
 _NAMES = [name for name, *_ in parameter_table()]
 

@@ -60,14 +60,22 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .errors import PlantError
 from .flow import (
-    GAMMA_AIR, LIN_WIDTH, P_CRIT_SANVILLE, R_AIR, T_SUPPLY_K, kf_for_flow_gain, null_pressure)
+    GAMMA_AIR,
+    LIN_WIDTH,
+    P_CRIT_SANVILLE,
+    R_AIR,
+    T_SUPPLY_K,
+    kf_for_flow_gain,
+    null_pressure,
+)
 from .kernel_constants import kernel_constants
 
 __all__ = [
@@ -261,7 +269,7 @@ class PlantParams:
         return self.x_overlap > 0.0 or self.q_leak > 0.0 or self.flow_gain_ratio != 1.0
 
     @classmethod
-    def nominal(cls) -> 'PlantParams':
+    def nominal(cls) -> PlantParams:
         """Table 1 nominal values with the omitted ones (the field defaults).
 
         ``P0`` and ``Kf`` are computed at import by :func:`~pneu_plant_sim.flow.null_pressure`
@@ -275,7 +283,7 @@ class PlantParams:
         """
         return cls().validate()
 
-    def replace(self, **changes: float) -> 'PlantParams':
+    def replace(self, **changes: float) -> PlantParams:
         """Return a validated copy with ``changes`` applied (field names as keywords)."""
         unknown = sorted(set(changes) - set(FIELD_NAMES))
         if unknown:
@@ -286,7 +294,7 @@ class PlantParams:
         """Fields as a plain ``{name: value}`` dict (SI units)."""
         return {name: float(getattr(self, name)) for name in FIELD_NAMES}
 
-    def validate(self) -> 'PlantParams':
+    def validate(self) -> PlantParams:
         """Check every field and the relations between them; return ``self``.
 
         Raises

@@ -31,7 +31,7 @@ def test_watchdog_refuses_bad_commands_and_closes_the_valve(u):
 
 
 def test_watchdog_reset_and_close():
-    """reset closes the valve and restarts the watchdog time; close holds 0 V."""
+    """Reset closes the valve and restarts the watchdog time; close holds 0 V."""
     wd = CommandWatchdog(20 * MS, 10.0)
     wd.offer(2.0, 0)
     wd.command(50 * MS)
@@ -44,7 +44,7 @@ def test_watchdog_reset_and_close():
 
 
 def test_watchdog_configure_changes_the_limits():
-    """configure applies a new timeout and u_max."""
+    """Configure applies a new timeout and u_max."""
     wd = CommandWatchdog(20 * MS, 10.0)
     wd.configure(5 * MS, 2.0)
     assert not wd.offer(3.0, 0)

@@ -13,15 +13,37 @@ from scipy.optimize import brentq
 from pneu_plant_sim.driver.config import SimConfig, parameter_table
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.integrate import (
-    PlantStepper, choose_substeps, simulate, step_batch, step_batch_numpy)
+    PlantStepper,
+    choose_substeps,
+    simulate,
+    step_batch,
+    step_batch_numpy,
+)
 from pneu_plant_sim.kernel_constants import K_EFFECTS
 from pneu_plant_sim.kernels import rhs_compiled
 from pneu_plant_sim.model import (
-    FD_MAX, P1, P2, V, X, chamber_flows, friction_mode, initial_state, mass_flow, rhs,
-    sliding_friction)
+    FD_MAX,
+    P1,
+    P2,
+    V,
+    X,
+    chamber_flows,
+    friction_mode,
+    initial_state,
+    mass_flow,
+    rhs,
+    sliding_friction,
+)
 from pneu_plant_sim.params import (
-    FIELD_NAMES, FRICTION_FIELDS, PARAM_RANGES, VALVE_EFFECT_FIELDS, PlantParams, corners,
-    sample, stack)
+    FIELD_NAMES,
+    FRICTION_FIELDS,
+    PARAM_RANGES,
+    VALVE_EFFECT_FIELDS,
+    PlantParams,
+    corners,
+    sample,
+    stack,
+)
 
 NOM = PlantParams.nominal()
 FRICTION = NOM.replace(Fc=20.0, Fs=30.0, v_stribeck=0.02, v_stick=1e-4)
@@ -271,7 +293,7 @@ def _effect_sets(rng, n, all_on):
 
 @pytest.mark.parametrize('all_on', [True, False])
 def test_compiled_rhs_equals_reference_with_effects(all_on):
-    """kernels' compiled RHS equals model.rhs to 1e-12 relative with the effects on, on
+    """Kernels' compiled RHS equals model.rhs to 1e-12 relative with the effects on, on
     random states: sliding, inside the stick band, exactly at rest, on the stops, with the
     applied force near +-Fs; in their own mode and in a mode held from elsewhere."""
     rng = np.random.default_rng(11 if all_on else 12)

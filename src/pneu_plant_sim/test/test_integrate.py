@@ -14,9 +14,14 @@ from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.flow import null_pressure
 from pneu_plant_sim.integrate import (
-    PlantStepper, choose_substeps, simulate, step_batch, step_batch_numpy)
+    PlantStepper,
+    choose_substeps,
+    simulate,
+    step_batch,
+    step_batch_numpy,
+)
 from pneu_plant_sim.linear import jacobian, operating_point, spring_mode
-from pneu_plant_sim.model import P1, P2, V, X, XV, initial_state
+from pneu_plant_sim.model import P1, P2, XV, V, X, initial_state
 from pneu_plant_sim.params import PlantParams, corners, sample, stack
 from pneu_plant_sim.sensor import SensorModel
 
@@ -274,7 +279,7 @@ def test_stepper_is_fast_enough_for_the_node():
 
 
 def test_simulate_rejects_bad_arguments():
-    """simulate checks u, t_end and x0."""
+    """Simulate checks u, t_end and x0."""
     with pytest.raises(PlantError, match=r'a scalar u = 1\.0 needs t_end'):
         simulate(NOM, 1.0)
     with pytest.raises(PlantError, match=r'u must have shape \(N,\) or \(2, N\)'):

@@ -30,7 +30,7 @@ def _states(rng, n, params):
 
 @pytest.mark.parametrize('sets', ['corners', 'random', 'leaky'])
 def test_compiled_rhs_equals_reference_rhs(sets):
-    """kernels' compiled RHS equals model.rhs to 1e-12 relative on random states and inputs."""
+    """Kernels' compiled RHS equals model.rhs to 1e-12 relative on random states and inputs."""
     rng = np.random.default_rng({'corners': 1, 'random': 2, 'leaky': 3}[sets])
     if sets == 'corners':
         plist = [p for _, p in corners()] * 40

@@ -8,8 +8,19 @@ import pytest
 
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.linear import (
-    OperatingPoint, flow_coefficients, freqresp, jacobian, margins, operating_point, plant_tf,
-    poles, spring_mode, ss_freqresp, stability_margins, transfer_functions)
+    OperatingPoint,
+    flow_coefficients,
+    freqresp,
+    jacobian,
+    margins,
+    operating_point,
+    plant_tf,
+    poles,
+    spring_mode,
+    ss_freqresp,
+    stability_margins,
+    transfer_functions,
+)
 from pneu_plant_sim.params import PlantParams, corners
 
 NOM = PlantParams.nominal()

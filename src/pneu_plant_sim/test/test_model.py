@@ -9,8 +9,20 @@ from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.flow import c1_constant, flow_ratio_factor, regularization_coefficients
 from pneu_plant_sim.integrate import simulate
 from pneu_plant_sim.model import (
-    FD_MAX, N_STATE, P1, P2, V, X, XV, chamber_flows, chamber_volumes, initial_state, mass_flow,
-    project, rhs)
+    FD_MAX,
+    N_STATE,
+    P1,
+    P2,
+    XV,
+    V,
+    X,
+    chamber_flows,
+    chamber_volumes,
+    initial_state,
+    mass_flow,
+    project,
+    rhs,
+)
 from pneu_plant_sim.params import PlantParams, sample, stack
 
 NOM = PlantParams.nominal()
@@ -27,7 +39,7 @@ def test_state_layout_constants():
 
 
 def test_flow_ratio_factor_equals_sanville_outside_linear_region():
-    """phi is eq (6) exactly for r <= 1 - lin_width."""
+    """Phi is eq (6) exactly for r <= 1 - lin_width."""
     r = np.linspace(0.0, 1.0 - NOM.lin_width, 401)
     got = flow_ratio_factor(r, NOM.Pcr, NOM.lin_width)
     want = np.array([_sanville(v, NOM.Pcr) for v in r])
@@ -70,7 +82,7 @@ def test_mass_flow_choked_value_and_reversal():
 
 
 def test_chamber_flows_direction_follows_spool():
-    """xv > 0 fills chamber 1 and vents chamber 2; xv < 0 the reverse."""
+    """Xv > 0 fills chamber 1 and vents chamber 2; xv < 0 the reverse."""
     m1, m2 = chamber_flows(NOM.P0, NOM.P0, 1e-3, NOM)
     assert m1 > 0.0 > m2
     m1, m2 = chamber_flows(NOM.P0, NOM.P0, -1e-3, NOM)
@@ -124,7 +136,7 @@ def test_rhs_corrected_work_term():
 
 
 def test_rhs_batch_equals_rows():
-    """rhs on a (B, 5) batch with ParamArrays equals the row-by-row evaluation."""
+    """Rhs on a (B, 5) batch with ParamArrays equals the row-by-row evaluation."""
     rng = np.random.default_rng(1)
     ps = sample(6, rng)
     batch = stack(ps)
@@ -151,7 +163,7 @@ def test_rhs_end_stop_blocks_motion_into_stop():
 
 
 def test_project_clamps_to_physical_set():
-    """project clamps position, velocity into the stop, pressures and the spool."""
+    """Project clamps position, velocity into the stop, pressures and the spool."""
     s = np.array([0.3, 2.0, 6e5, 0.5e5, 1.0])
     got = project(s, NOM)
     np.testing.assert_array_equal(got, [NOM.x_stop, 0.0, NOM.Ps, NOM.Patm, NOM.kv * NOM.u_max])
@@ -159,7 +171,7 @@ def test_project_clamps_to_physical_set():
 
 
 def test_rhs_finite_for_extreme_finite_inputs():
-    """rhs stays finite for huge voltages, forces and out-of-range states."""
+    """Rhs stays finite for huge voltages, forces and out-of-range states."""
     s = np.array([[0.3, 1e3, 1e7, 1.0, 1.0], [-5.0, -1e3, 0.0, 1e9, -1.0]])
     d = rhs(0.0, s, np.array([1e300, -1e300]), NOM, np.array([1e300, -1e300]))
     assert np.all(np.isfinite(d))

@@ -19,8 +19,16 @@ import pneu_plant_sim.sensor
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.flow import c1_constant, flow_ratio_factor, kf_for_flow_gain, null_pressure
 from pneu_plant_sim.params import (
-    CF_NOMINAL, FIELD_NAMES, PARAM_RANGES, UNCERTAIN, ParamArrays, PlantParams, corners, sample,
-    stack)
+    CF_NOMINAL,
+    FIELD_NAMES,
+    PARAM_RANGES,
+    UNCERTAIN,
+    ParamArrays,
+    PlantParams,
+    corners,
+    sample,
+    stack,
+)
 
 
 def test_nominal_table1_values():
@@ -72,7 +80,7 @@ def test_param_ranges_cover_every_field():
     ('M', -1.0), ('b', 1e9), ('tau_v', 0.0), ('Ps', math.inf), ('Kf', math.nan),
     ('V_dead', 0.0), ('lin_width', 0.5)])
 def test_validate_rejects_out_of_range(name, value):
-    """validate names the offending field and value."""
+    """Validate names the offending field and value."""
     bad = dataclasses.replace(PlantParams.nominal(), **{name: value})
     with pytest.raises(PlantError, match=rf'^{name} = {value!r} '):
         bad.validate()
@@ -84,7 +92,7 @@ def test_validate_rejects_out_of_range(name, value):
     ({'V_dead': 3.0e-4}, r'V_dead = 0\.0003 must be below'),
 ])
 def test_validate_rejects_inconsistent_fields(changes, pattern):
-    """validate checks the relations between fields."""
+    """Validate checks the relations between fields."""
     with pytest.raises(PlantError, match=pattern):
         dataclasses.replace(PlantParams.nominal(), **changes).validate()
 
@@ -98,7 +106,7 @@ def test_validate_rejects_non_number():
 
 
 def test_replace_validates_and_rejects_unknown():
-    """replace applies valid changes and refuses unknown names."""
+    """Replace applies valid changes and refuses unknown names."""
     assert PlantParams.nominal().replace(M=2.0).M == 2.0
     with pytest.raises(PlantError, match=r"unknown plant parameter\(s\) \['mass'\]"):
         PlantParams.nominal().replace(mass=2.0)
@@ -107,7 +115,7 @@ def test_replace_validates_and_rejects_unknown():
 
 
 def test_corners_are_32_named_extremes():
-    """corners gives all 2^5 min/max combinations with unique names."""
+    """Corners gives all 2^5 min/max combinations with unique names."""
     cs = corners()
     assert len(cs) == 32 and len({n for n, _ in cs}) == 32
     name, p = cs[0]
@@ -143,7 +151,7 @@ def test_sample_is_seeded_and_inside_ranges():
 
 
 def test_sample_rejects_bad_n():
-    """n must be a non-negative integer."""
+    """N must be a non-negative integer."""
     with pytest.raises(PlantError, match=r'got -1'):
         sample(-1, 0)
     with pytest.raises(PlantError, match=r'got 2\.5'):
@@ -151,7 +159,7 @@ def test_sample_rejects_bad_n():
 
 
 def test_stack_shapes_and_rows():
-    """stack builds (B,) arrays and row(i) gives back the i-th set."""
+    """Stack builds (B,) arrays and row(i) gives back the i-th set."""
     ps = sample(5, 3)
     arr = stack(ps)
     assert isinstance(arr, ParamArrays) and len(arr) == arr.size == 5
@@ -163,7 +171,7 @@ def test_stack_shapes_and_rows():
 
 
 def test_stack_rejects_empty_and_foreign_items():
-    """stack refuses an empty list and non-PlantParams items."""
+    """Stack refuses an empty list and non-PlantParams items."""
     with pytest.raises(PlantError, match=r'at least one PlantParams, got \[\]'):
         stack([])
     with pytest.raises(PlantError, match=r"item 1 is not PlantParams: 'x'"):

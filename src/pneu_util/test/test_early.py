@@ -44,7 +44,7 @@ def test_signal_during_the_imports_exits_zero_without_traceback(tmp_path: Path) 
 
 
 def test_finished_program_exits_with_its_code_and_flushed_output(tmp_path: Path) -> None:
-    """main's code is the exit code; atexit functions ran; buffered output is not lost."""
+    """Main's code is the exit code; atexit functions ran; buffered output is not lost."""
     body = '''
         import atexit, sys
         atexit.register(lambda: print("atexit ran"))

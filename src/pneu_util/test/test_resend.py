@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from pneu_util.resend import NoAnswer, call_until_answered
 
 

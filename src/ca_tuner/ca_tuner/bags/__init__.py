@@ -13,12 +13,26 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from ca_tuner.bags.io import (INCOMPLETE_SUFFIX, STORAGES, TOPIC_TYPES, BagMessages,
-                                  BagWriter, iter_bags, messages_to_trace, pneu_typestore,
-                                  read_messages, read_trace)
-    from ca_tuner.bags.score import (BagScore, find_step_time, format_table, score_bag_path,
-                                     score_trace)
+    from ca_tuner.bags.io import (
+        INCOMPLETE_SUFFIX,
+        STORAGES,
+        TOPIC_TYPES,
+        BagMessages,
+        BagWriter,
+        iter_bags,
+        messages_to_trace,
+        pneu_typestore,
+        read_messages,
+        read_trace,
+    )
     from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule
+    from ca_tuner.bags.score import (
+        BagScore,
+        find_step_time,
+        format_table,
+        score_bag_path,
+        score_trace,
+    )
 
 _EXPORTS = {
     'BagMessages': 'ca_tuner.bags.io',

@@ -28,8 +28,7 @@ import numpy as np
 from ca_tuner.bags.io import messages_to_trace, read_messages
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_value
-from ca_tuner.records import Trace
-from ca_tuner.records import StepMetrics, TrackingMetrics
+from ca_tuner.records import StepMetrics, Trace, TrackingMetrics
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 
 __all__ = ['COLUMNS', 'JSON_VERSION', 'BagScore', 'find_step_time', 'format_table',

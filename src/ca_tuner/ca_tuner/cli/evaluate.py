@@ -47,7 +47,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         run_evaluation(Path(ns.out), quick=ns.quick, seed=ns.seed, from_tuning=ns.from_tuning,
                        progress=not ns.no_progress,
                        command=['evaluate', *(sys.argv[1:] if argv is None else argv)])
-    except (TunerError, TunerError) as err:
+    except TunerError as err:
         print(f'evaluate: error: {err}', file=sys.stderr)
         return 2
     return 0

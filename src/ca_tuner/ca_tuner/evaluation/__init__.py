@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from ca_tuner.evaluation.common import Budget, PAPER_TABLE5
     from ca_tuner.evaluation.analysis import bang_bang_limit, disturbance_recovery
-    from ca_tuner.scoring.margins import linearize_controller, loop_tf
+    from ca_tuner.evaluation.common import PAPER_TABLE5, Budget
     from ca_tuner.evaluation.report import run_evaluation
+    from ca_tuner.scoring.margins import linearize_controller, loop_tf
 
 _EXPORTS = {
     'Budget': 'ca_tuner.evaluation.common',

@@ -16,11 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ca_tuner.jsonio import json_safe
-from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
-from ca_tuner.scoring.profile import Profile
-from ca_tuner.scoring.cost import CostWeights, Mode, trajectory_cost
 from ca_tuner.records import StepMetrics
+from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
+from ca_tuner.scoring.cost import CostWeights, Mode, trajectory_cost
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.params import PlantParams, corners
@@ -157,20 +157,24 @@ def fmt(v: Any, digits: int = 3, scale: float = 1.0) -> str:
 
 
 def slot_key(ctype: str, structure: str, mode: str) -> str:
+    """The key of a report slot, ``'<ctype>_<structure>_<mode>'`` (e.g. ``it2_pf_robust``)."""
     return f'{ctype}_{structure}_{mode}'
 
 
 def slot_label(key: str) -> str:
+    """The long label of a slot key for tables."""
     ctype, structure, mode = key.split('_')
     return f'{LABELS[ctype]}, {STRUCT_LABELS[structure]}, tuned {mode}'
 
 
 def short_label(key: str) -> str:
+    """The short label of a slot key for figure legends."""
     ctype, structure, _ = key.split('_')
     return f'{LABELS[ctype]} {"+PF" if structure == "pf" else "(paper)"}'
 
 
 def slot_variables(ctype: str, structure: str) -> list[str]:
+    """The tuned variables of a slot: Kp, Kd, Ka, and Ki (PID) and k_pf (pressure feedback)."""
     names = ['Kp', 'Kd', 'Ka']
     if ctype == 'pid':
         names.append('Ki')
@@ -180,6 +184,7 @@ def slot_variables(ctype: str, structure: str) -> list[str]:
 
 
 def robust_plants(n: int) -> list[tuple[str, PlantParams]]:
+    """``n`` of the 32 uncertainty corners, evenly strided (all of them for ``n >= 32``)."""
     allc = corners()
     if n >= len(allc):
         return allc
@@ -188,11 +193,13 @@ def robust_plants(n: int) -> list[tuple[str, PlantParams]]:
 
 
 def metrics_of(res: ClosedLoopResult, b: int, step_time: float | None = None) -> StepMetrics:
+    """Step metrics of batch member ``b`` (step at ``step_time`` [s], default detected)."""
     return step_metrics(res.t_s, res.setpoint_m[:, b], res.position_m[:, b], res.command_v[:, b],
                         saturated=res.saturated[:, b], step_time=step_time)
 
 
 def member_cost(res: ClosedLoopResult, b: int, m: StepMetrics, weights: CostWeights) -> float:
+    """Trajectory cost of batch member ``b`` with its metrics ``m`` [m^2 s]."""
     y = res.position_m[:, b]
     u = res.command_v[:, b]
     finite = bool(np.all(np.isfinite(y)) and np.all(np.isfinite(u)))
@@ -214,6 +221,7 @@ def run_configs(configs: dict[str, ControllerConfig], plants: Sequence[PlantPara
 
 
 def spread(values: Sequence[float]) -> dict[str, float]:
+    """``min``, ``median`` and ``max`` of ``values`` (``max`` is inf if any value is)."""
     a = np.asarray(values, dtype=float)
     fin = a[np.isfinite(a)]
     if a.size and np.any(np.isinf(a)):

@@ -35,10 +35,10 @@ from ca_tuner.evaluation.common import (
 )
 from ca_tuner.optim.ca import CulturalAlgorithm
 from ca_tuner.scoring.closed_loop import ClosedLoopResult
-from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.cost import CostWeights, Mode, make_cost
 from ca_tuner.scoring.margins import margins_at_plants
 from ca_tuner.scoring.metrics import tracking_metrics
+from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import offline_space
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.disturbance import Disturbance
@@ -53,6 +53,8 @@ __all__ = ['Tuned', 'judge_targets', 'load_tuning', 'run_disturbance', 'run_line
 # --------------------------------------------------------------------------------- tuning
 @dataclass
 class Tuned:
+    """A tuned report slot: its key and the controller configuration found."""
+
     key: str
     config: ControllerConfig
     record: dict[str, Any]
@@ -300,6 +302,7 @@ def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams) -> di
 
 
 def table5_record(rep: dict[str, Any], order: list[str]) -> dict[str, Any]:
+    """The record behind the report's Table 5 (step figures and their spread per slot)."""
     step = rep['steps']['step_100mm']['controllers']
     var = rep['variation']['controllers']
     ours = {}

@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 
-from ca_tuner.scoring.margins import loop_tf
 from ca_tuner.evaluation.common import (
     COLORS,
     PRIMARY,
@@ -20,8 +19,8 @@ from ca_tuner.evaluation.common import (
     short_label,
 )
 from ca_tuner.scoring.closed_loop import ClosedLoopResult
-from it2flc_controller import ControllerConfig
-from it2flc_controller import control_surface
+from ca_tuner.scoring.margins import loop_tf
+from it2flc_controller import ControllerConfig, control_surface
 from pneu_plant_sim.params import PlantParams
 
 __all__ = ['write_figures']

@@ -99,7 +99,7 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
 
     # 3
     add('## 3. Optimal step (Figs 8, 9)\n')
-    for name, sec in rep['steps'].items():
+    for name in rep['steps']:
         add(f'![{name}]({name}.png)\n')
     for name, sec in rep['steps'].items():
         add(f'**{name.replace("_", " ")}** (nominal plant, from mid-stroke, {sec["t_end_s"]} s; '
@@ -170,7 +170,7 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     for key in order:
         s = v['controllers'][key]['spread_all']
 
-        def mmm(metric: str, scale: float = 1.0) -> str:
+        def mmm(metric: str, scale: float = 1.0, s: Any = s) -> str:
             return ' / '.join(fmt(s[metric][q], 3, scale) for q in ('min', 'median', 'max'))
 
         rows.append([f'`{key}`', mmm('rise_time_s', 1e3), mmm('settling_time_s', 1e3),

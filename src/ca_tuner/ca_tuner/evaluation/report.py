@@ -129,7 +129,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
     rep: dict[str, Any] = {
         'version': REPORT_VERSION, 'command': list(command), 'quick': bool(quick),
         'seed': int(seed),
-        'generated_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+        'generated_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
         'machine': {'python': platform.python_version(), 'platform': platform.platform(),
                     'processor': platform.processor() or platform.machine()},
         'budget': budget.to_dict(), 'cost': {

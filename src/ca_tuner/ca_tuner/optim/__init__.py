@@ -14,14 +14,22 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from ca_tuner.optim.space import (DEFAULT_IT2FLC_BOUNDS, SearchSpace, Variable,
-                                      default_it2flc_space)
-    from ca_tuner.optim.ca import PENALTY_COST, STATE_VERSION, CulturalAlgorithm, optimize
-    from ca_tuner.optim.baselines import (DifferentialEvolution, RandomSearch, de_search,
-                                          random_search)
+    from ca_tuner.optim.baselines import (
+        DifferentialEvolution,
+        RandomSearch,
+        de_search,
+        random_search,
+    )
     from ca_tuner.optim.bo import BayesianOptimization
+    from ca_tuner.optim.ca import PENALTY_COST, STATE_VERSION, CulturalAlgorithm, optimize
     from ca_tuner.optim.cma import CMAES
     from ca_tuner.optim.methods import METHODS, make_solver, solver_from_state
+    from ca_tuner.optim.space import (
+        DEFAULT_IT2FLC_BOUNDS,
+        SearchSpace,
+        Variable,
+        default_it2flc_space,
+    )
 
 _EXPORTS = {
     'BayesianOptimization': 'ca_tuner.optim.bo',

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.checkpoint import rng_from_state
 from ca_tuner.optim.common import (
     FunBatch,
     check_int,
@@ -22,7 +23,6 @@ from ca_tuner.optim.common import (
     make_result,
     to_rng,
 )
-from ca_tuner.optim.checkpoint import rng_from_state
 from ca_tuner.optim.solver import BatchSolver
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
@@ -140,7 +140,7 @@ def de_search(
 
 
 def _de_sizes(space: SearchSpace, n_evals: int, population: int) -> tuple[int, int]:
-    """scipy's popsize multiplier and the DE generations for a budget (see de_search); scipy
+    """Scipy's popsize multiplier and the DE generations for a budget (see de_search); scipy
     takes at least 5 individuals."""
     multiplier = max(1, population // space.n)
     pop_n = max(5, multiplier * space.n)

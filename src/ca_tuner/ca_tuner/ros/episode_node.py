@@ -18,10 +18,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
-from pneu_msgs.srv import Reset
-from pneu_util.resend import NoAnswer, call_until_answered
-from pneu_util.stamps import stamp_ns
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -32,10 +28,22 @@ from rclpy.serialization import serialize_message
 
 from ca_tuner.bags.io import BagWriter
 from ca_tuner.errors import TunerError
-from ca_tuner.tuning.episode_monitor import (UNCOMMANDED, EpisodeMonitor, EpisodeResult, Profile,
-                                             ProfileMonitor, SafetyLimits, StepWindowMonitor,
-                                             Verdict, profile_function, step_profile)
-
+from ca_tuner.tuning.episode_monitor import (
+    UNCOMMANDED,
+    EpisodeMonitor,
+    EpisodeResult,
+    Profile,
+    ProfileMonitor,
+    SafetyLimits,
+    StepWindowMonitor,
+    Verdict,
+    profile_function,
+    step_profile,
+)
+from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
+from pneu_msgs.srv import Reset
+from pneu_util.resend import NoAnswer, call_until_answered
+from pneu_util.stamps import stamp_ns
 
 #: wall time [s] after which an unanswered service request is sent again
 RESEND_S = 3.0

@@ -42,8 +42,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
-from pneu_util.lifecycle import init
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -55,9 +53,17 @@ from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
 
 from ca_tuner.bags.io import TOPIC_TYPES, pneu_typestore, read_messages
+from ca_tuner.bags.replay import (
+    COMMAND_TOPIC,
+    TOPIC_CHOICES,
+    ReplayClock,
+    check_rate,
+    replay_plan,
+    replayed_items,
+)
 from ca_tuner.errors import TunerError
-from ca_tuner.bags.replay import (COMMAND_TOPIC, TOPIC_CHOICES, ReplayClock, check_rate,
-                                  replay_plan, replayed_items)
+from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
+from pneu_util.lifecycle import init
 
 PROG = 'replay_bag'
 MSG_TYPES: dict[str, Any] = {'setpoint': PositionSetpoint, 'state': ActuatorState,

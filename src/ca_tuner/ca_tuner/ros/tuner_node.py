@@ -39,9 +39,6 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializ
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from pneu_util.lifecycle import init
-
-from it2flc_controller import ControllerConfig
 
 from ca_tuner.bags.io import read_trace
 from ca_tuner.errors import TunerError
@@ -49,11 +46,28 @@ from ca_tuner.jsonio import write_json_atomic
 from ca_tuner.ros.episode_node import EpisodeResult, EpisodeRunner, step_profile
 from ca_tuner.tuning.episode_monitor import state_gap_reason
 from ca_tuner.tuning.offline import write_params_yaml
-from ca_tuner.tuning.online import (EpisodeRecord, OnlineTuning, candidate_params, cost_weights,
-                                    refused_cost, trace_cost)
-from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, Invalid, candidate_values,
-                                      check_settings, gains_locked_reason, plain_params,
-                                      retry_invalid, safety_limits, solver_kwargs)
+from ca_tuner.tuning.online import (
+    EpisodeRecord,
+    OnlineTuning,
+    candidate_params,
+    cost_weights,
+    refused_cost,
+    trace_cost,
+)
+from ca_tuner.tuning.settings import (
+    DOUBLE_ARRAY,
+    PARAMS,
+    Invalid,
+    candidate_values,
+    check_settings,
+    gains_locked_reason,
+    plain_params,
+    retry_invalid,
+    safety_limits,
+    solver_kwargs,
+)
+from it2flc_controller import ControllerConfig
+from pneu_util.lifecycle import init
 
 
 def _error_line(text: str) -> None:

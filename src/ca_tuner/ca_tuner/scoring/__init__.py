@@ -14,16 +14,34 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
+    from ca_tuner.scoring.closed_loop import (
+        ClosedLoopResult,
+        pair_members,
+        simulate_closed_loop,
+        simulate_scalar,
+    )
+    from ca_tuner.scoring.cost import (
+        DEFAULT_FAILURE_COST,
+        MODES,
+        BatchCost,
+        CostEvaluation,
+        CostWeights,
+        aggregate,
+        make_cost,
+        resolve_variable,
+        trajectory_cost,
+    )
+    from ca_tuner.scoring.margins import (
+        MarginLimits,
+        linearize_controller,
+        loop_margins,
+        loop_tf,
+        margin_plants,
+        margins_at_plants,
+        margins_of_tf,
+    )
     from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
     from ca_tuner.scoring.profile import Profile
-    from ca_tuner.scoring.closed_loop import (ClosedLoopResult, pair_members,
-                                              simulate_closed_loop, simulate_scalar)
-    from ca_tuner.scoring.cost import (DEFAULT_FAILURE_COST, MODES, BatchCost, CostEvaluation,
-                                       CostWeights, aggregate, make_cost, resolve_variable,
-                                       trajectory_cost)
-    from ca_tuner.scoring.margins import (MarginLimits, linearize_controller, loop_margins,
-                                          loop_tf, margin_plants, margins_at_plants,
-                                          margins_of_tf)
 
 _EXPORTS = {
     'BatchCost': 'ca_tuner.scoring.cost',

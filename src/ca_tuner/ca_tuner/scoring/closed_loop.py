@@ -59,7 +59,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Union, cast
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -69,8 +69,8 @@ from ca_tuner.records import Trace
 from ca_tuner.scoring.profile import Profile
 from it2flc_controller import BatchController, Controller, ControllerConfig
 from it2flc_controller.errors import FuzzyError
-from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.disturbance import Disturbance
+from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.integrate import PlantStepper, choose_substeps, step_batch
 from pneu_plant_sim.model import N_STATE, P1, P2, XV, V, X, initial_state, project
 from pneu_plant_sim.params import ParamArrays, PlantParams, stack
@@ -84,8 +84,8 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-PlantsInput = Union[PlantParams, ParamArrays, Sequence[PlantParams]]
-ControllersInput = Union[ControllerConfig, Sequence[ControllerConfig], BatchController]
+PlantsInput = PlantParams | ParamArrays | Sequence[PlantParams]
+ControllersInput = ControllerConfig | Sequence[ControllerConfig] | BatchController
 Engine = Literal['auto', 'fast', 'reference']
 
 # ------------------------------------------------------------------------------- results

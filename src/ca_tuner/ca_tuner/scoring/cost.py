@@ -61,19 +61,19 @@ import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal, Union, cast
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace
+from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.closed_loop import ClosedLoopResult, Engine, simulate_closed_loop
 from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.margins import margin_plants as default_margin_plants
-from ca_tuner.scoring.profile import Profile
-from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from it2flc_controller.errors import FuzzyError
 from pneu_plant_sim.errors import PlantError
@@ -97,7 +97,7 @@ DEFAULT_FAILURE_COST = 1.0e3
 
 MODES = ('nominal', 'worst', 'mean')
 Mode = Literal['nominal', 'worst', 'mean']
-PlantsArg = Union[None, PlantParams, Sequence[PlantParams], Sequence[tuple[str, PlantParams]]]
+PlantsArg = None | PlantParams | Sequence[PlantParams] | Sequence[tuple[str, PlantParams]]
 
 
 @dataclass(frozen=True)

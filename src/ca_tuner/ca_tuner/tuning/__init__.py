@@ -14,12 +14,21 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from ca_tuner.tuning.episode_monitor import (ProfileMonitor, SafetyLimits,
-                                                 StepWindowMonitor)
-    from ca_tuner.tuning.offline import (OfflineSetup, load_params_yaml, offline_space,
-                                         run_offline, write_params_yaml)
-    from ca_tuner.tuning.online import (EpisodeRecord, OnlineTuning, bag_cost, candidate_params,
-                                        trace_cost)
+    from ca_tuner.tuning.episode_monitor import ProfileMonitor, SafetyLimits, StepWindowMonitor
+    from ca_tuner.tuning.offline import (
+        OfflineSetup,
+        load_params_yaml,
+        offline_space,
+        run_offline,
+        write_params_yaml,
+    )
+    from ca_tuner.tuning.online import (
+        EpisodeRecord,
+        OnlineTuning,
+        bag_cost,
+        candidate_params,
+        trace_cost,
+    )
     from ca_tuner.tuning.settings import check_settings, retry_invalid
 
 _EXPORTS = {

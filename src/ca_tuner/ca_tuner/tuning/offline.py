@@ -48,8 +48,7 @@ import numpy as np
 
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_safe, write_text_atomic
-from ca_tuner.optim.baselines import de_search, random_search
-from ca_tuner.optim.baselines import DifferentialEvolution
+from ca_tuner.optim.baselines import DifferentialEvolution, de_search, random_search
 from ca_tuner.optim.methods import check_method, make_solver, solver_from_state
 from ca_tuner.optim.space import SearchSpace, Variable
 from ca_tuner.records import TuneResult

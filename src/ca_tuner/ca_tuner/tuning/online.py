@@ -58,11 +58,9 @@ from ca_tuner.bags.score import score_trace
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import write_json_atomic
 from ca_tuner.optim.methods import check_method, optimize
-from ca_tuner.records import TuneResult
 from ca_tuner.optim.space import SearchSpace
-from ca_tuner.records import Trace
+from ca_tuner.records import StepMetrics, Trace, TuneResult
 from ca_tuner.scoring.cost import CostWeights, resolve_variable, trajectory_cost
-from ca_tuner.records import StepMetrics
 
 __all__ = [
     'CHECKPOINT_NAME', 'COSTS', 'LOG_NAME', 'EpisodeRecord', 'EpisodeScore', 'OnlineTuning',

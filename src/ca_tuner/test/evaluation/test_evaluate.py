@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from ca_tuner.cli.evaluate import main
-from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
-from ca_tuner.scoring.margins import linearize_controller, loop_tf
-from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, to_float as _num
-from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
-from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.cli.tune_offline import main as tune_main
+from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
+from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY
+from ca_tuner.evaluation.common import to_float as _num
+from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
+from ca_tuner.scoring.margins import linearize_controller, loop_tf
+from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.linear import freqresp, operating_point, plant_tf
 from pneu_plant_sim.params import PlantParams
@@ -181,7 +182,7 @@ def test_evaluate_target_flags_agree_with_numbers(report: tuple[Path, dict[str, 
 
 
 def test_evaluate_variation_spread_is_ordered(report: tuple[Path, dict[str, Any]]) -> None:
-    """min <= median <= max of every metric; per-plant lists cover corners and samples."""
+    """Min <= median <= max of every metric; per-plant lists cover corners and samples."""
     _, rep = report
     var = rep['variation']
     n = var['n_corners'] + var['n_samples']

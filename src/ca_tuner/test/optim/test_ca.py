@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ca_tuner.errors import TunerError
 from ca_tuner.optim.baselines import de_search, random_search
 from ca_tuner.optim.ca import PENALTY_COST, CulturalAlgorithm, optimize
-from ca_tuner.records import TuneResult
-from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace, Variable, default_it2flc_space
+from ca_tuner.records import TuneResult
 
 
 def sphere(x: np.ndarray) -> np.ndarray:
@@ -212,7 +212,7 @@ def test_ca_nonfinite_costs_are_penalized() -> None:
 
 
 def test_ca_target_and_callback_stop() -> None:
-    """target ends the run early; a callback returning True stops it."""
+    """Target ends the run early; a callback returning True stops it."""
     res = optimize(sphere, box(2, 5.0), rng=0, target=1e-2)
     assert res.fun <= 1e-2 and res.nit < 50 and 'target' in res.message
     seen: list[int] = []
@@ -226,7 +226,7 @@ def test_ca_target_and_callback_stop() -> None:
 
 
 def test_ca_ask_tell_misuse() -> None:
-    """tell without ask, a foreign batch, wrong cost shape and ask after the end raise."""
+    """Tell without ask, a foreign batch, wrong cost shape and ask after the end raise."""
     space = box(2, 1.0)
     solver = CulturalAlgorithm(space, rng=0, iterations=1)
     with pytest.raises(TunerError, match='without a pending ask'):

@@ -18,8 +18,7 @@ import pytest
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.baselines import de_search, random_search
 from ca_tuner.optim.common import Solver
-from ca_tuner.optim.methods import (METHODS, check_method, make_solver, optimize,
-                                    solver_from_state)
+from ca_tuner.optim.methods import METHODS, check_method, make_solver, optimize, solver_from_state
 from ca_tuner.optim.space import SearchSpace, Variable
 from ca_tuner.records import TuneResult
 
@@ -214,7 +213,7 @@ def test_cmaes_presses_on_the_bounds() -> None:
 
 # ----------------------------------------------------------------------- x0, target, misuse
 def test_x0_is_used() -> None:
-    """random and bo evaluate x0 first; de makes it its first individual; cmaes starts its
+    """Random and bo evaluate x0 first; de makes it its first individual; cmaes starts its
     mean there (the first batch is centred near it)."""
     space = mixed_space()
     x0 = np.array([5.0, 12.0, 0.01])
@@ -251,7 +250,7 @@ def test_target_stop_and_nonfinite_costs(method: str) -> None:
 
 @pytest.mark.parametrize('method', NEW)
 def test_ask_tell_misuse(method: str) -> None:
-    """tell without ask, another batch, wrong cost shape, ask after the end, early result."""
+    """Tell without ask, another batch, wrong cost shape, ask after the end, early result."""
     solver = make_solver(method, box(3, 5.0), rng=0, **KW[method])
     with pytest.raises(TunerError, match='before the first batch'):
         solver.result()

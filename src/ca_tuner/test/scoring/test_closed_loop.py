@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ca_tuner.scoring.closed_loop import pair_members, simulate_closed_loop, simulate_scalar
-from ca_tuner.scoring.profile import Profile
 from ca_tuner.errors import TunerError
+from ca_tuner.scoring.closed_loop import pair_members, simulate_closed_loop, simulate_scalar
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from it2flc_controller import BatchController, Controller, ControllerConfig
 from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.integrate import simulate
@@ -38,7 +38,7 @@ def _plants() -> list[PlantParams]:
 
 
 def test_batched_engines_equal_scalar_loop() -> None:
-    """fast and reference engines equal Controller + PlantStepper member by member."""
+    """Fast and reference engines equal Controller + PlantStepper member by member."""
     cfgs, plants = pair_members(CONFIGS, _plants())
     prof = Profile.step(0.1, time=0.05)
     dist = Disturbance(step_time=0.3, force=40.0)

@@ -9,14 +9,19 @@ import math
 import numpy as np
 import pytest
 
-from ca_tuner.scoring.closed_loop import simulate_scalar
-from ca_tuner.scoring.profile import Profile
-from ca_tuner.scoring.cost import (CostWeights, aggregate, make_cost, resolve_variable,
-                           trajectory_cost)
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.space import SearchSpace, Variable
+from ca_tuner.scoring.closed_loop import simulate_scalar
+from ca_tuner.scoring.cost import (
+    CostWeights,
+    aggregate,
+    make_cost,
+    resolve_variable,
+    trajectory_cost,
+)
 from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.metrics import step_metrics
-from ca_tuner.optim.space import SearchSpace, Variable
+from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.params import PlantParams, corners
 

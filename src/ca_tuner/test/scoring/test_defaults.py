@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from ca_tuner.scoring.closed_loop import simulate_scalar
-from ca_tuner.scoring.profile import Profile
 from ca_tuner.scoring.margins import loop_tf
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import load_params_yaml
 from it2flc_controller import CONTROLLER_TYPES, ControllerConfig
 from pneu_plant_sim.linear import margins

@@ -13,8 +13,15 @@ import ca_tuner.evaluation.analysis as analysis
 from ca_tuner.errors import TunerError
 from ca_tuner.records import LoopMargins
 from ca_tuner.scoring.closed_loop import simulate_scalar
-from ca_tuner.scoring.margins import (MarginLimits, linearize_controller, loop_margins, loop_tf,
-                                      margin_plants, margins_at_plants, margins_of_tf)
+from ca_tuner.scoring.margins import (
+    MarginLimits,
+    linearize_controller,
+    loop_margins,
+    loop_tf,
+    margin_plants,
+    margins_at_plants,
+    margins_of_tf,
+)
 from ca_tuner.scoring.metrics import step_metrics
 from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig

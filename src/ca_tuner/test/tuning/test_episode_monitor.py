@@ -8,11 +8,19 @@ from dataclasses import dataclass
 import pytest
 
 from ca_tuner.tuning import episode_monitor
+from ca_tuner.tuning.episode_monitor import (
+    STATUS_COMMANDERS,
+    STATUS_UNCOMMANDED,
+    EpisodeMonitor,
+    ProfileMonitor,
+    SafetyLimits,
+    SaturationTimer,
+    StepWindowMonitor,
+    Verdict,
+    state_gap_reason,
+    step_profile,
+)
 from it2flc_controller.supervisor import SafeReason
-from ca_tuner.tuning.episode_monitor import (STATUS_COMMANDERS, STATUS_UNCOMMANDED,
-                                             EpisodeMonitor, ProfileMonitor, SafetyLimits,
-                                             SaturationTimer, StepWindowMonitor, Verdict,
-                                             state_gap_reason, step_profile)
 
 MS = 1_000_000  # [ns]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from ca_tuner.errors import TunerError
-from ca_tuner.tuning.online import EpisodeRecord, OnlineTuning, candidate_params, episode_name
 from ca_tuner.optim.space import SearchSpace, Variable
+from ca_tuner.tuning.online import EpisodeRecord, OnlineTuning, candidate_params, episode_name
 
 SPACE = SearchSpace([Variable('kp', 0.5, 50.0, log=True), Variable('kd', 0.001, 2.0)])
 CA = {'population': 4, 'iterations': 3, 'rng': 7}

@@ -11,9 +11,19 @@ import pytest
 from ca_tuner.errors import TunerError
 from ca_tuner.tuning import settings
 from ca_tuner.tuning.episode_monitor import SafetyLimits
-from ca_tuner.tuning.settings import (DOUBLE_ARRAY, PARAMS, POSITIVE, Invalid, candidate_values,
-                                      check_settings, gains_locked_reason, plain_params,
-                                      retry_invalid, safety_limits, solver_kwargs)
+from ca_tuner.tuning.settings import (
+    DOUBLE_ARRAY,
+    PARAMS,
+    POSITIVE,
+    Invalid,
+    candidate_values,
+    check_settings,
+    gains_locked_reason,
+    plain_params,
+    retry_invalid,
+    safety_limits,
+    solver_kwargs,
+)
 
 
 def _defaults(**changes: Any) -> dict[str, Any]:

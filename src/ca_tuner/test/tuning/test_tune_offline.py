@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ca_tuner.errors import TunerError
 from ca_tuner.cli.tune_offline import main
+from ca_tuner.errors import TunerError
 from ca_tuner.tuning.offline import DEFAULT_BOUNDS, load_params_yaml, offline_space
 from it2flc_controller import ControllerConfig
 

@@ -12,7 +12,8 @@ The tuner (``ca_tuner.scoring.closed_loop``) steps this class and keeps no copy 
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt

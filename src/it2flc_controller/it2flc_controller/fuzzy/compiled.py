@@ -24,7 +24,8 @@ They differ only where ``math.exp`` and ``numpy.exp`` round differently (tests: 
 from __future__ import annotations
 
 import math
-from typing import MutableSequence, NamedTuple, Sequence
+from collections.abc import MutableSequence, Sequence
+from typing import NamedTuple
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""Centre-of-sets type reduction of an interval type-2 TSK system (paper eqs 16-18).
+r"""Centre-of-sets type reduction of an interval type-2 TSK system (paper eqs 16-18).
 
 Given rule firing intervals ``[f_lower_q, f_upper_q]`` and consequent intervals
 ``[z_lower_q, z_upper_q]``, ``q = 1..Q``, the type-reduced set is the interval ``[z_l, z_r]``
@@ -6,10 +6,10 @@ with (standard Karnik-Mendel definitions)
 
 .. math::
 
-    z_l = \\min_{f_q \\in [\\underline f_q, \\bar f_q]}
-          \\frac{\\sum_q f_q \\underline z_q}{\\sum_q f_q}, \\qquad
-    z_r = \\max_{f_q \\in [\\underline f_q, \\bar f_q]}
-          \\frac{\\sum_q f_q \\bar z_q}{\\sum_q f_q}.
+    z_l = \min_{f_q \in [\underline f_q, \bar f_q]}
+          \frac{\sum_q f_q \underline z_q}{\sum_q f_q}, \qquad
+    z_r = \max_{f_q \in [\underline f_q, \bar f_q]}
+          \frac{\sum_q f_q \bar z_q}{\sum_q f_q}.
 
 With the consequents sorted ascending (``z_lower`` for ``z_l``, ``z_upper`` for ``z_r``) the
 optimum lies at a switch point ``L`` (resp. ``R``) in ``0..Q``:
@@ -316,8 +316,9 @@ def km_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.Array
     for fl, fu, y, left in ((fl_l, fu_l, y_l, True), (fl_r, fu_r, y_r, False)):
         k_min, k_max = _switch_bounds(fu)
 
-        def switch(c: np.ndarray) -> np.ndarray:
-            return _count_le(y, c, k_min) if left else _count_lt(y, c, k_max)
+        def switch(c: np.ndarray) -> np.ndarray:  # used within this iteration only
+            return (_count_le(y, c, k_min) if left  # noqa: B023
+                    else _count_lt(y, c, k_max))  # noqa: B023
 
         f = 0.5 * (fl + fu)
         c = (f * y).sum(axis=-1) / f.sum(axis=-1)

@@ -21,8 +21,9 @@ fast path for uncertain-standard-deviation Gaussian sets, evaluated by :mod:`.co
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt

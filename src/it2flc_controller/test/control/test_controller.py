@@ -6,8 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from it2flc_controller import (CONTROLLER_TYPES, DEFAULT_GAINS, PARAM_RANGES, BatchController,
-                               Controller, ControllerConfig, fls_from_config)
+from it2flc_controller import (
+    CONTROLLER_TYPES,
+    DEFAULT_GAINS,
+    PARAM_RANGES,
+    BatchController,
+    Controller,
+    ControllerConfig,
+    fls_from_config,
+)
 from it2flc_controller.errors import FuzzyError
 
 P0 = 3.7e5
@@ -106,14 +113,14 @@ def test_controller_config_normalizes_lists_and_ints():
 
 
 def test_controller_zero_error_gives_zero_command():
-    """e = 0, de = 0 with symmetric levels: 0 V for all types."""
+    """E = 0, de = 0 with symmetric levels: 0 V for all types."""
     for kind in ('it2', 't1', 'pid'):
         out = run(Controller(ControllerConfig(controller_type=kind)), [0.05] * 5, [0.05] * 5)
         assert out[-1].command == pytest.approx(0.0, abs=1e-12)
 
 
 def test_controller_equation19_and_saturation():
-    """u = Ka (z_l + z_r)/2 with scaled, clipped inputs; command clipped to [u_min, u_max]."""
+    """U = Ka (z_l + z_r)/2 with scaled, clipped inputs; command clipped to [u_min, u_max]."""
     cfg = ControllerConfig(ka=40.0)
     out = Controller(cfg).step(0.0, 0.1, 0.0, P0, P0)
     fls = fls_from_config(cfg)
@@ -155,7 +162,7 @@ def test_controller_derivative_filter_first_order():
 
 
 def test_controller_dt_zero_holds_last_output():
-    """dt == 0 returns the previous output and does not change the state."""
+    """Dt == 0 returns the previous output and does not change the state."""
     c = Controller()
     a = c.step(0.0, 0.1, 0.0, P0, P0)
     b = c.step(0.0, 0.5, 0.3, P0, P0)
@@ -163,7 +170,7 @@ def test_controller_dt_zero_holds_last_output():
 
 
 def test_controller_negative_dt_raises_and_keeps_state():
-    """dt < 0 raises FuzzyError; the state is unchanged, reset() recovers."""
+    """Dt < 0 raises FuzzyError; the state is unchanged, reset() recovers."""
     c = Controller()
     c.step(1.0, 0.1, 0.0, P0, P0)
     last = c.last_output
@@ -222,7 +229,7 @@ def _sat_pd_inputs(n=600):
 
 
 def test_controller_pid_ki_zero_has_no_integral_state():
-    """ki = 0 (a PD): back-calculation has nothing to act on, the integral stays exactly 0
+    """Ki = 0 (a PD): back-calculation has nothing to act on, the integral stays exactly 0
     through saturation and the outputs equal antiwindup_strategy='none' bit for bit."""
     r, y = _sat_pd_inputs()
     aw, nw = Controller(SAT_PD), Controller(SAT_PD.replace(antiwindup_strategy='none'))

@@ -94,7 +94,7 @@ def test_fast_equals_reference_random_sequences(seed):
 
 
 def test_fast_equals_reference_per_member_holds():
-    """dt == 0 for some members holds their last output and state, as the reference does."""
+    """Dt == 0 for some members holds their last output and state, as the reference does."""
     rng = np.random.default_rng(5)
     cfgs = mixed_configs(24, rng)
     fast = BatchController(cfgs, engine='fast')
@@ -104,7 +104,7 @@ def test_fast_equals_reference_per_member_holds():
 
 
 def test_fast_saturated_pd_has_no_integral_state():
-    """ki = 0 (a PD) with back-calculation, through saturation: the compiled engine keeps
+    """Ki = 0 (a PD) with back-calculation, through saturation: the compiled engine keeps
     the integral exactly 0, equals antiwindup 'none' bit for bit and equals the reference."""
     pd = ControllerConfig(controller_type='pid', kp=17.5, kd=0.169, ka=1.0, ki=0.0,
                           u_min=-1.0, u_max=1.0)

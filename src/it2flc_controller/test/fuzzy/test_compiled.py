@@ -4,9 +4,14 @@ the numpy reference agree with each other and with the nine-rule oracle."""
 import numpy as np
 import pytest
 
-from it2flc_controller.fuzzy.compiled import (LEVEL_TABLE_ROWS, compiled_eval,
-                                              compiled_eval_batch, evaluate_levels, level_table,
-                                              stack_compiled)
+from it2flc_controller.fuzzy.compiled import (
+    LEVEL_TABLE_ROWS,
+    compiled_eval,
+    compiled_eval_batch,
+    evaluate_levels,
+    level_table,
+    stack_compiled,
+)
 from it2flc_controller.fuzzy.reduce import brute_force_reduce
 from it2flc_controller.fuzzy.rules import IT2FLS
 from it2flc_controller.fuzzy.sets import GaussianUncertainStd

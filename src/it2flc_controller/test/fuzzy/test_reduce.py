@@ -8,8 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from it2flc_controller.errors import FuzzyError
-from it2flc_controller.fuzzy.reduce import (REDUCERS, brute_force_reduce, ekm_reduce, km_reduce,
-                                            reduce, switch_reduce)
+from it2flc_controller.fuzzy.reduce import (
+    REDUCERS,
+    brute_force_reduce,
+    ekm_reduce,
+    km_reduce,
+    reduce,
+    switch_reduce,
+)
 
 FAST = [km_reduce, ekm_reduce, switch_reduce]
 TOL = 1e-12

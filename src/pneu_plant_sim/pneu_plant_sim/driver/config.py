@@ -16,7 +16,13 @@ from typing import Any
 from ..disturbance import Disturbance
 from ..errors import PlantError
 from ..params import (
-    FIELD_NAMES, FRICTION_FIELDS, PARAM_RANGES, PARAM_UNITS, VALVE_EFFECT_FIELDS, PlantParams)
+    FIELD_NAMES,
+    FRICTION_FIELDS,
+    PARAM_RANGES,
+    PARAM_UNITS,
+    VALVE_EFFECT_FIELDS,
+    PlantParams,
+)
 from ..sensor import SensorModel
 
 __all__ = ['CLOCK_MODES', 'NODE_PARAMS', 'SENSOR_FIELDS', 'SimConfig', 'parameter_table']
