@@ -24,7 +24,8 @@ VALUES: dict[str, dict[str, Any]] = {
     'ControllerState': dict(setpoint=0.1, position=0.09, error=0.01, error_rate=-0.2,
                             z_lower=-0.3, z_upper=0.4, pressure_feedback=0.1,
                             command_unsaturated=12.0, command=10.0, saturated=True,
-                            safe_reason=2, fault_count=7, refused_setpoints=3),
+                            safe_reason=2, fault_count=7, refused_setpoints=3,
+                            command_publishers=2, setpoint_publishers=3),
 }
 DESIGN_FIELDS = {
     'ActuatorState': ['header', 'position', 'velocity', 'pressure_1', 'pressure_2',

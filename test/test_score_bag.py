@@ -85,7 +85,8 @@ def episode_messages(trace: Trace, *, latency_ns: int = 0,
             position=float(trace.position_m[k]), error=e, error_rate=0.0, z_lower=0.0,
             z_upper=0.0, pressure_feedback=0.0, command_unsaturated=KP_V_M * e,
             command=float(trace.command_v[k]), saturated=bool(trace.saturated[k]),
-            safe_reason=0, fault_count=0, refused_setpoints=0)))
+            safe_reason=0, fault_count=0, refused_setpoints=0, command_publishers=1,
+                setpoint_publishers=1)))
     return out
 
 

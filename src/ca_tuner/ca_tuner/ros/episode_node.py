@@ -19,6 +19,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -104,7 +105,10 @@ class EpisodeRunner(Node):
         self._reset = self._svc.create_client(Reset, f'{self.ns}/plant_sim/reset')
         self._plant_params = AsyncParameterClient(self._svc, f'{self.ns}/plant_sim')
         self._lockstep: bool | None = None
-        self._svc_executor = EventsExecutor()
+        # the standard executor for the few service answers (they are rare; speed does not
+        # matter here): with the experimental EventsExecutor a fresh tuner was seen to get no
+        # answer to seven requests in 20 s (the cause is not proven)
+        self._svc_executor = SingleThreadedExecutor()
         self._svc_executor.add_node(self._svc)
         self._executor = EventsExecutor()
         self._executor.add_node(self)
