@@ -50,6 +50,10 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     # the controllers say so too (checked once a second), in their diagnostics and log
     probe.wait_until(lambda: any(d.command_publishers == 2 for d in diags[-200:]), 10.0,
                      'controller_state.command_publishers == 2')
+    # the plant names the publishers' nodes once the graph knows them (under load that took
+    # longer than the conflict otherwise lasts here)
+    probe.wait_until(lambda: '/controller_b' in spawn.log('plant'), 30.0,
+                     "the plant's error naming /controller_b")
     second.send_signal(signal.SIGINT)
     assert second.wait(timeout=10.0) == 0
     n = len(states)
@@ -66,5 +70,5 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     assert 'another node publishes valve_command' in spawn.log('controller_a')
     assert 'only commander on valve_command again' in spawn.log('controller_a')
     log = spawn.log('plant')
-    assert 'publishers on /valve_command' in log and '/controller_b' in log, log[-2000:]
+    assert 'publishers on /valve_command' in log, log[-2000:]
     assert 'one commander again' in log
