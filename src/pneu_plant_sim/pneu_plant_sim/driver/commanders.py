@@ -36,9 +36,7 @@ class CommanderGuard:
     """
 
     def __init__(self, quiet_ns: int) -> None:
-        if quiet_ns < 0:
-            raise ValueError(f'quiet_ns = {quiet_ns!r} must be >= 0')
-        self.quiet_ns = int(quiet_ns)
+        self.configure(quiet_ns)
         #: whether commands are refused now (more than one commander, or not quiet yet)
         self.blocked = False
         #: conflicts seen (each run of more than one publisher counts once)
@@ -51,7 +49,7 @@ class CommanderGuard:
         self._resumed = False
 
     def configure(self, quiet_ns: int) -> None:
-        """A new quiet time from the next update on (the state is kept)."""
+        """A new quiet time [ns] from the next update on (the state is kept)."""
         if quiet_ns < 0:
             raise ValueError(f'quiet_ns = {quiet_ns!r} must be >= 0')
         self.quiet_ns = int(quiet_ns)
