@@ -25,8 +25,8 @@ Default bounds (:data:`DEFAULT_BOUNDS`) are set for our plant's scaling (control
   pressure difference of 1 bar (106 N on the 10.6 cm^2 piston) into the full 10 V;
 * ``Ki`` in [0, 200] 1/(m s) (pid only), linear.
 
-The defaults ``kp = 5``, ``kd = 0.1``, ``ka = 12`` sit well inside, on a log scale. The gains
-trade off along a ridge (``Ka Kp`` sets the small-signal gain), which a log scale makes
+The defaults (it2 ``kp = 5.5``, ``kd = 0.04``, ``ka = 8``) sit well inside, on a log scale.
+The gains trade off along a ridge (``Ka Kp`` sets the small-signal gain), which a log scale makes
 straight; a random scan of 2000 candidates on the nominal plant put every good candidate
 inside these boxes, away from the edges except ``Ka`` with pressure feedback.
 

@@ -22,12 +22,13 @@ from ca_tuner.scoring.cost import (
 from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.metrics import step_metrics
 from ca_tuner.scoring.profile import Profile
-from it2flc_controller import ControllerConfig
+from it2flc_controller import DEFAULT_GAINS, ControllerConfig
 from pneu_plant_sim.params import PlantParams, corners
 
 GAINS = SearchSpace([Variable('Kp', 0.5, 50.0), Variable('Kd', 0.0, 2.0),
                      Variable('Ka', 1.0, 100.0)])
-DEFAULT = [5.0, 0.1, 12.0]
+#: the shipped IT2 default gains (Kp, Kd, Ka)
+DEFAULT = [DEFAULT_GAINS['it2'][k] for k in ('kp', 'kd', 'ka')]
 #: A limit cycle into the end stop: no derivative action, huge gain, a 0.2 m step.
 UNSTABLE = [50.0, 0.0, 100.0]
 FAIL = CostWeights().failure

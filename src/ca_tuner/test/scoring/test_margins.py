@@ -136,8 +136,8 @@ def test_violation_is_graded_and_bounded() -> None:
 
 def test_penalty_of_real_loops_grades_the_phase_margin() -> None:
     """On nominal and the 32 corners: the PD default meets every limit; a T1-FLC whose worst
-    corner has a slightly too small phase margin (Ka 11 V: 33.5 deg) costs less than one with
-    a tiny phase margin (Ka 16 V: 1.0 deg)."""
+    corner has a slightly too small phase margin (kp 5, kd 0.1, Ka 11 V: 33.5 deg) costs less
+    than one with a tiny phase margin (Ka 16 V: 1.0 deg)."""
     lim = MarginLimits()
 
     def worst(cfg: ControllerConfig) -> tuple[float, float]:
@@ -145,8 +145,8 @@ def test_penalty_of_real_loops_grades_the_phase_margin() -> None:
         return min(m.phase_margin_deg for m in at), lim.penalty(at[0], at[1:])
 
     pm_ok, pen_ok = worst(PID)
-    pm_slight, pen_slight = worst(ControllerConfig(controller_type='t1', ka=11.0))
-    pm_tiny, pen_tiny = worst(ControllerConfig(controller_type='t1', ka=16.0))
+    pm_slight, pen_slight = worst(ControllerConfig(controller_type='t1', kp=5.0, kd=0.1, ka=11.0))
+    pm_tiny, pen_tiny = worst(ControllerConfig(controller_type='t1', kp=5.0, kd=0.1, ka=16.0))
     assert pen_ok == 0.0 and pm_ok > 45.0
     assert 30.0 < pm_slight < 35.0 and 0.0 < pm_tiny < 3.0
     assert lim.weight < pen_slight < pen_tiny < 5.0 * lim.weight
@@ -155,15 +155,15 @@ def test_penalty_of_real_loops_grades_the_phase_margin() -> None:
 def test_default_it2_tolerates_3_ms_of_command_delay_as_its_delay_margin_predicts() -> None:
     """Nonlinear cross-check of the delay margin on the shipped IT2 default (nominal plant).
 
-    Its nominal linear delay margin is about 60 ms (> 3 ms). With 3 ms of extra command delay
+    Its nominal linear delay margin is about 98 ms (> 3 ms). With 3 ms of extra command delay
     (``command_delay_steps=3`` at 1 ms) the 0.1 m step still settles into the 2 % band within
-    the 3 s run (measured: 0.42 s, 5.2 % overshoot; 0.31 s and 2.8 % without the delay). The
+    the 3 s run (measured: 0.34 s, 1.7 % overshoot; 0.33 s and 0.7 % without the delay). The
     margin also predicts the nonlinear loop's limit: half of it settles, 1.25 times it does
-    not (measured: 30 ms settles in 1.4 s, 75 ms oscillates into the end stop).
+    not (measured: 60 ms settles in 1.25 s, 98 ms no longer settles).
     """
     cfg = ControllerConfig()
     dm = loop_margins(cfg, NOMINAL).delay_margin_s
-    assert 0.05 < dm < 0.07, dm
+    assert 0.09 < dm < 0.11, dm
     assert dm > 0.003
 
     def settling(delay_steps: int) -> float:

@@ -12,7 +12,7 @@ import yaml
 from ca_tuner.cli.tune_offline import main
 from ca_tuner.errors import TunerError
 from ca_tuner.tuning.offline import DEFAULT_BOUNDS, load_params_yaml, offline_space
-from it2flc_controller import ControllerConfig
+from it2flc_controller import DEFAULT_GAINS, ControllerConfig
 
 TINY = ['--population', '6', '--iterations', '3', '--t-end', '0.4', '--no-progress']
 
@@ -37,7 +37,8 @@ def test_tiny_run_writes_yaml_json_and_plots(tmp_path: Path) -> None:
     assert d['best']['nfev'] == 24 == d['generations'][-1]['nfev']
     assert d['baselines']['random']['nfev'] == 24 and d['baselines']['de']['nfev'] <= 24
     assert d['best']['metrics_nominal']['step_size_m'] == pytest.approx(0.1)
-    assert d['start']['x'] == {'Kp': 5.0, 'Kd': 0.1, 'Ka': 12.0}
+    g = DEFAULT_GAINS['it2']
+    assert d['start']['x'] == {'Kp': g['kp'], 'Kd': g['kd'], 'Ka': g['ka']}
     for name in ('convergence.png', 'step_response.png'):
         assert (out / name).read_bytes()[:4] == b'\x89PNG'
 
@@ -96,7 +97,7 @@ def test_base_params_yaml_is_the_start(tmp_path: Path) -> None:
     assert main(['--out', str(out), *TINY, '--no-plots', '--base-params', str(f),
                  '--controller-type', 't1']) == 0
     d = _json(out)
-    assert d['start']['x'] == {'Kp': 3.0, 'Kd': 0.1, 'Ka': 9.0}
+    assert d['start']['x'] == {'Kp': 3.0, 'Kd': DEFAULT_GAINS['t1']['kd'], 'Ka': 9.0}
     assert d['best']['config']['tau_d'] == 0.004 and d['best']['config']['controller_type'] == 't1'
 
 

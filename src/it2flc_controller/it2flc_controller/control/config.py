@@ -49,10 +49,21 @@ DEFAULT_LEVELS_LOWER = (-1.05, -0.55, -0.05, 0.45, 0.95)
 #: Consequent levels L1..L5, upper ends.
 DEFAULT_LEVELS_UPPER = (-0.95, -0.45, 0.05, 0.55, 1.05)
 
-#: Gains of the fuzzy types (it2 and t1): ``kp`` 1/m, ``kd`` s/m, ``ka`` V (see
-#: :class:`ControllerConfig` and the README: universe edge at e = 0.2 m and de = 10 m/s,
-#: 12 V at the corner output; small-signal 21 V/m and 0.42 V s/m for 'it2').
-_FUZZY_GAINS = {'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
+#: Gains of the fuzzy types: ``kp`` 1/m, ``kd`` s/m, ``ka`` V (see :class:`ControllerConfig`
+#: and doc/controller.md, "Default gains"). Both chosen the same way, on the loop of
+#: ``ca_tuner.scoring.margins`` (surface slopes at the origin, plant at its operating point):
+#: a grid kp 3..8 (0.5) x kd 0.04..0.16 (0.02) x ka 7..13 (1) kept the points that meet
+#: ``ca_tuner.scoring.margins.MarginLimits()`` at the nominal plant and every Table 1 corner
+#: with GM >= 7 dB (1 dB above the limit), then the fastest worst-corner 2 % settling of a
+#: 0.1 m step on the nonlinear plant (1 ms, 3 s; nominal + 32 corners) won. Measured:
+#: 'it2' small-signal 15.3 V/m and 0.111 V s/m; worst corner GM 7.11 dB, PM 76.9 deg,
+#: DM 98 ms; settling 0.331 s nominal, 0.497 s worst, overshoot <= 2.1 %.
+#: 't1' small-signal 15.3 V/m and 0.136 V s/m; worst corner GM 7.16 dB, PM 78.1 deg,
+#: DM 99 ms; settling 0.329 s nominal, 0.523 s worst, overshoot <= 0.6 %.
+#: (The former shared kp 5, kd 0.1, ka 12 left the worst corner 4.4 dB for 'it2', and 2.7 dB,
+#: 22 deg for 't1', whose step then did not settle on the worst corner within 3 s.)
+_IT2_GAINS = {'kp': 5.5, 'kd': 0.04, 'ka': 8.0}
+_T1_GAINS = {'kp': 4.5, 'kd': 0.04, 'ka': 8.0}
 
 #: PD baseline gains: ``ka = 1`` so ``kp`` = 15 V/m and ``kd`` = 0.2 V s/m are the proportional
 #: and derivative gains themselves, ``ki = 0`` (the shared default).
@@ -80,11 +91,12 @@ _FUZZY_GAINS = {'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
 _PID_GAINS = {'kp': 15.0, 'kd': 0.2, 'ka': 1.0}
 
 #: Default ``kp, kd, ka`` per controller type, taken by a :class:`ControllerConfig` that does
-#: not give them (or gives ``None``); given values always win. Every entry is stable with
-#: margin on the nominal plant (tested in ``ca_tuner/test/scoring/test_defaults.py``).
+#: not give them (or gives ``None``); given values always win. Every entry meets the margin
+#: limits at the nominal plant and every Table 1 corner (tested in
+#: ``ca_tuner/test/scoring/test_defaults.py``).
 DEFAULT_GAINS: Mapping[str, Mapping[str, float]] = MappingProxyType({
-    'it2': MappingProxyType(dict(_FUZZY_GAINS)),
-    't1': MappingProxyType(dict(_FUZZY_GAINS)),
+    'it2': MappingProxyType(dict(_IT2_GAINS)),
+    't1': MappingProxyType(dict(_T1_GAINS)),
     'pid': MappingProxyType(dict(_PID_GAINS)),
 })
 #: Field default meaning "the controller type's entry of DEFAULT_GAINS".
@@ -148,15 +160,15 @@ class ControllerConfig:
         footprint) or ``'pid'`` (PID with anti-windup).
     kp : float
         Error scaling [1/m]. Default per type (:data:`DEFAULT_GAINS`, used when not given or
-        ``None``): 5 for 'it2' and 't1', the universe edge at e = 0.2 m, so a 0.1 m step starts
-        on the linear-ish part of the surface (x1 = 0.5); 15 for 'pid' (15 V/m with ka = 1).
+        ``None``): 5.5 for 'it2' and 4.5 for 't1' (the universe edge at e = 0.18 m and 0.22 m,
+        so a 0.1 m step starts inside the surface); 15 for 'pid' (15 V/m with ka = 1).
     kd : float
-        Error-rate scaling [s/m]. Default 0.1 for the fuzzy types: the edge at 10 m/s (above
-        the axis' top speed); 0.2 for 'pid' (0.2 V s/m).
+        Error-rate scaling [s/m]. Default 0.04 for the fuzzy types (the edge at 25 m/s, far
+        above the axis' top speed: a mild derivative); 0.2 for 'pid' (0.2 V s/m).
     ka : float
-        Output gain [V]. Default 12 for the fuzzy types: the corner z(1, 1) = 0.88 maps to
-        about the 10 V limit; small-signal proportional gain Ka Kp dz/dx1(0) = 12 * 5 * 0.35 =
-        21 V/m. 1 for 'pid' (``kp``, ``kd`` are then the PD gains themselves).
+        Output gain [V]. Default 8 for the fuzzy types (the corner z(1, 1) = 0.88 maps to 7 V);
+        small-signal proportional gain Ka Kp dz/dx1(0): 15.3 V/m for both defaults. 1 for
+        'pid' (``kp``, ``kd`` are then the PD gains themselves).
     ki : float
         PID integral gain [1/(m s)] (``Ka Ki`` in V/(m s)); ignored by the fuzzy types. 0 (the
         default) is a PD: no integral state at all, whatever ``antiwindup_strategy``.
