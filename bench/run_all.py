@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ['bench_plant.py', 'bench_controller.py', 'bench_tuning.py', 'bench_ros.py',
-           'bench_soak.py']
+BENCHES = ['bench_plant.py', 'bench_controller.py', 'bench_tuning.py', 'bench_moves.py',
+           'bench_ros.py', 'bench_soak.py']
 
 
 def main() -> int:
@@ -31,7 +31,7 @@ def main() -> int:
             continue
         print(f'\n## {name}', flush=True)
         args = [sys.executable, str(path)] + (['--quick'] if quick and name in (
-            'bench_ros.py', 'bench_tuning.py', 'bench_soak.py') else [])
+            'bench_ros.py', 'bench_tuning.py', 'bench_moves.py', 'bench_soak.py') else [])
         if subprocess.call(args) != 0:
             failed.append(name)
     if failed:
