@@ -226,4 +226,22 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
         ax.set_ylabel('de/dt [m/s]')
         ax.set_title(f'control surface, {short_label(key)}')
     save(fig, 'surface.png')
+
+    # 10 real axis: worst settling time per step size, ideal and realistic plants (primary)
+    ra = rep['real_axis']['sets']
+    fig, axes = plt.subplots(1, len(ra), figsize=(9.6, 4.0), sharey=True)
+    for ax, (set_name, sec) in zip(np.atleast_1d(axes), ra.items(), strict=True):
+        for key in primary:
+            by = sec['controllers'][key]['settling_by_size_s']
+            sizes = [int(k) for k in by]
+            # never settled: drawn at the top of the axis (3 s, the run length)
+            vals = [min(v, 3.0) for v in by.values()]
+            ax.plot(sizes, vals, marker='o', ms=3, **style(key))
+        ax.set_xscale('log')
+        ax.set_xlabel('step size [mm]')
+        ax.set_title(f'{set_name} plants: worst 2 % settling')
+        ax.grid(True, alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel('settling time [s] (3 = never)')
+    np.atleast_1d(axes)[0].legend(fontsize=6)
+    save(fig, 'real_axis.png')
     return figs

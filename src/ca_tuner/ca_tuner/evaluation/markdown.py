@@ -271,6 +271,40 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
                 'corners min PM [deg]', 'corners min DM [ms]', 'corners unstable'], rows))
     add('![bode](bode.png)\n\n![surface](surface.png)\n')
 
+    # 10
+    ra = rep['real_axis']
+    tg = ra['targets']
+    add('## 10. The real axis: the move benchmark\n')
+    add('The moves a user makes (doc/tuning.md, \'Move benchmark\'): steps of 2 to 200 mm both '
+        'ways from three starts, a hold under a 64 N load step, a 200 mm S-curve; on the '
+        'paper\'s plant (*ideal*) and on the `' + ra['preset'] + '` preset of `plant_sim` '
+        '(*realistic*: stiction, valve overlap and leakage, unequal flow gains, quantized and '
+        'noisy sensors), each with its mass -+30 % and its Table 1 corners. Targets (worst '
+        f'over moves and plants): hunting <= {fmt(tg["hunting_pp_max_m"], 3, 1e3)} mm peak to '
+        f'peak, steady-state error <= {fmt(tg["steady_state_error_max_m"], 3, 1e3)} mm, '
+        f'overshoot <= {fmt(tg["overshoot_max_pct"])} %, 2 % settling of the 100 mm steps <= '
+        f'{fmt(tg["settling_100mm_max_s"])} s. Worst / mean over moves and plants.\n')
+    for set_name, sec in ra['sets'].items():
+        add(f'**{set_name}** ({len(sec["plants"])} plants, {len(sec["moves"])} moves)\n')
+        rows = []
+        for key in order:
+            c = sec['controllers'][key]
+            sm = c['summary']
+
+            def wm(metric: str, scale: float = 1.0, sm: Any = sm) -> str:
+                return (f'{fmt(sm[metric]["worst"], 3, scale)} / '
+                        f'{fmt(sm[metric]["mean"], 3, scale)}')
+
+            rows.append([f'`{key}`', wm('settling_time_s'), wm('overshoot_pct'),
+                         wm('steady_state_error_m', 1e3), wm('hunting_pp_m', 1e3),
+                         wm('peak_error_m', 1e3), str(c['stuck_moves']),
+                         f'{c["targets_met"]} of {len(c["targets"])}'])
+        add(_table(['controller', 'settling [s]', 'overshoot [%]', 'ss error [mm]',
+                    'hunting [mm]', 'peak error [mm]', 'unsettled runs', 'targets met'], rows))
+    add('(*peak error*: after the load step of the hold, or along the track. *Unsettled runs*: '
+        'step runs, over moves and plants, that never stay in their band.)\n')
+    add('![real axis](real_axis.png)\n')
+
     # notes
     add('## Budget and wall time\n')
     add(_table(['section', 'wall [s]'], [[k, f'{v2:.1f}'] for k, v2 in

@@ -19,11 +19,14 @@ Sections (doc/tuning.md, section 'Evaluation'):
 6. parameter variation: all 32 corners and seeded random samples, spread of every metric;
 7. Table 5 side by side with the paper's published figures;
 8. the physical limit: minimum-time zero-overshoot bang-bang move of the same step;
-9. linear analysis: poles, gain and phase margins of the linearized loops.
+9. linear analysis: poles, gain and phase margins of the linearized loops;
+10. the real axis: the move benchmark on the paper's plant and on the ``realistic_32mm``
+    preset (:mod:`~ca_tuner.evaluation.real_axis`).
 
 The parts: :mod:`~ca_tuner.evaluation.common` (constants, budgets, cost),
 :mod:`~ca_tuner.evaluation.experiments` (the sections), :mod:`~ca_tuner.evaluation.analysis`
-(limits, linear analysis), :mod:`~ca_tuner.evaluation.figures` and
+(limits, linear analysis), :mod:`~ca_tuner.evaluation.real_axis` (section 10),
+:mod:`~ca_tuner.evaluation.figures` and
 :mod:`~ca_tuner.evaluation.markdown`; this module runs them in order and writes the outputs. The
 command line is :mod:`ca_tuner.cli.evaluate`.
 
@@ -79,6 +82,7 @@ from ca_tuner.evaluation.experiments import (
 )
 from ca_tuner.evaluation.figures import write_figures
 from ca_tuner.evaluation.markdown import markdown_report
+from ca_tuner.evaluation.real_axis import run_real_axis
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import write_params_yaml
 from pneu_plant_sim.params import PlantParams
@@ -252,6 +256,12 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
     t0 = time.perf_counter()
     rep['linear'] = run_linear(configs, nominal)
     walls['linear'] = time.perf_counter() - t0
+
+    # 10 -------------------------------------------------------------- real axis
+    t0 = time.perf_counter()
+    rep['real_axis'] = run_real_axis(configs, quick=quick, seed=seed)
+    walls['real_axis'] = time.perf_counter() - t0
+    log(f'evaluate: real axis (move benchmark) {walls["real_axis"]:.1f} s')
 
     # 7 ------------------------------------------------------------------ Table 5
     rep['table5'] = table5_record(rep, order)

@@ -13,9 +13,10 @@ import pytest
 from ca_tuner.cli.evaluate import main
 from ca_tuner.cli.tune_offline import main as tune_main
 from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
-from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY
+from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, json_clean
 from ca_tuner.evaluation.common import to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
+from ca_tuner.evaluation.real_axis import run_real_axis
 from ca_tuner.scoring.margins import linearize_controller, loop_tf
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from it2flc_controller import ControllerConfig
@@ -25,11 +26,11 @@ from pneu_plant_sim.params import PlantParams
 SECTIONS = ('## Targets', '## 1. Open loop', '## 2. Tuning', '## 3. Optimal step',
             '## 4. Trajectory tracking', '## 5. Disturbance rejection',
             '## 6. Parameter variation', '## 7. Table 5', '## 8. The physical limit',
-            '## 9. Linear analysis')
+            '## 9. Linear analysis', '## 10. The real axis')
 TOP_KEYS = {'version', 'command', 'quick', 'seed', 'generated_utc', 'machine', 'budget', 'cost',
             'primary_mode', 'primary_controller', 'plant', 'open_loop', 'controllers',
             'tuning', 'steps', 'tracking', 'disturbance', 'variation', 'physical_limit',
-            'linear', 'table5', 'targets', 'figures', 'wall_time_s'}
+            'linear', 'real_axis', 'table5', 'targets', 'figures', 'wall_time_s'}
 STEP_KEYS = ('rise_time_s', 'settling_time_s', 'overshoot_pct', 'steady_state_error_m',
              'ise_m2s', 'iae_ms', 'effort_v2s', 'saturation_share')
 
@@ -53,12 +54,12 @@ def _close(a: Any, b: Any, rel: float = 1e-9) -> bool:
 
 def test_evaluate_report_has_every_section_and_figure(report: tuple[Path, dict[str, Any]]
                                                       ) -> None:
-    """report.md has the targets and sections 1-9; every figure is a PNG it links."""
+    """report.md has the targets and sections 1-10; every figure is a PNG it links."""
     out, rep = report
     md = (out / 'report.md').read_text(encoding='utf-8')
     pos = [md.find(s) for s in SECTIONS]
     assert all(p >= 0 for p in pos) and pos == sorted(pos)
-    assert len(rep['figures']) >= 9
+    assert len(rep['figures']) >= 10 and 'real_axis' in rep['figures']
     for name in rep['figures'].values():
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
         assert f']({name})' in md
@@ -251,3 +252,23 @@ def test_loop_tf_of_a_pd_matches_its_frequency_response() -> None:
     ref = ((60.0 + 1.5 * s / (cfg.tau_d * s + 1)) * freqresp(ng, dg, w)
            * (1 - s * dt / 4) / (1 + s * dt / 4))
     assert np.allclose(freqresp(num, den, w), ref, rtol=1e-9)
+
+
+def test_evaluate_real_axis_follows_from_the_move_benchmark(
+        report: tuple[Path, dict[str, Any]]) -> None:
+    """Section 10 of the primary controller equals a fresh move benchmark of its config; the
+    realistic set is the plant preset and has the targets judged."""
+    _, rep = report
+    ra = rep['real_axis']
+    assert set(ra['sets']) == {'ideal', 'realistic'} and ra['preset'] == 'realistic_32mm'
+    cfg = ControllerConfig.from_params(rep['tuning'][PRIMARY]['config'])
+    again = json_clean(run_real_axis({PRIMARY: cfg}, quick=True, seed=rep['seed']))
+    for set_name, sec in ra['sets'].items():
+        assert set(sec['controllers']) == set(rep['controllers'])
+        mine = sec['controllers'][PRIMARY]
+        fresh = again['sets'][set_name]['controllers'][PRIMARY]
+        assert mine['targets_met'] == fresh['targets_met'] <= 4
+        for metric, wm in mine['summary'].items():
+            assert _close(wm['worst'], fresh['summary'][metric]['worst']), (set_name, metric)
+            assert _close(wm['mean'], fresh['summary'][metric]['mean']), (set_name, metric)
+        assert list(mine['settling_by_size_s']) == ['100']
