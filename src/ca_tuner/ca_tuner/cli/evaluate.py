@@ -1,5 +1,6 @@
-"""``evaluate --out DIR [--quick] [--seed N] [--from-tuning DIR ...]``: the paper's experiments
-on our plant, one report (:mod:`ca_tuner.evaluation.report` describes its sections and files).
+"""``evaluate --out DIR [--quick] [--seed N] [--margins] [--from-tuning DIR ...]``: the paper's
+experiments on our plant, one report (:mod:`ca_tuner.evaluation.report` describes its sections
+and files).
 
 Exit codes: 0 success, 2 bad arguments (a one-line message, no traceback).
 """
@@ -31,6 +32,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='use the gains of tune_offline output folders instead of tuning '
                         'those slots (controller type, structure (k_pf among the variables) '
                         'and mode (nominal/worst) are read from tuning.json)')
+    p.add_argument('--margins', action='store_true',
+                   help='tune with the margin constraints in the cost (phase margin >= 35 deg, '
+                        'gain margin >= 6 dB, delay margin >= 3 ms at the nominal plant and '
+                        'the 32 corners, nominal phase margin >= 45 deg)')
     p.add_argument('--no-progress', action='store_true', help='no progress lines on stderr')
     return p
 
@@ -45,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(err.code or 0)
     try:
         run_evaluation(Path(ns.out), quick=ns.quick, seed=ns.seed, from_tuning=ns.from_tuning,
-                       progress=not ns.no_progress,
+                       progress=not ns.no_progress, margins=ns.margins,
                        command=['evaluate', *(sys.argv[1:] if argv is None else argv)])
     except TunerError as err:
         print(f'evaluate: error: {err}', file=sys.stderr)

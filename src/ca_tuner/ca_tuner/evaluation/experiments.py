@@ -36,7 +36,7 @@ from ca_tuner.evaluation.common import (
 from ca_tuner.optim.ca import CulturalAlgorithm
 from ca_tuner.scoring.closed_loop import ClosedLoopResult
 from ca_tuner.scoring.cost import CostWeights, Mode, make_cost
-from ca_tuner.scoring.margins import margins_at_plants
+from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.metrics import tracking_metrics
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import offline_space
@@ -62,15 +62,18 @@ class Tuned:
 
 def tune_slot(ctype: str, structure: str, mode: Mode, budget: Budget, seed: int,
           weights: CostWeights, log: Callable[[str], None],
-          warm: ControllerConfig | None = None) -> Tuned:
+          warm: ControllerConfig | None = None,
+          margin_limits: MarginLimits | None = None) -> Tuned:
     """One CA run; the first individual is the controller default, the second (robust runs)
-    the nominal-tuned config ``warm`` of the same type and structure."""
+    the nominal-tuned config ``warm`` of the same type and structure. With ``margin_limits``
+    the cost carries the margin constraints (:func:`ca_tuner.scoring.cost.make_cost`)."""
     names = slot_variables(ctype, structure)
     space = offline_space(names)
     base = ControllerConfig(controller_type=ctype)
     plants = None if mode == 'nominal' else robust_plants(budget.robust_corners)
     cost = make_cost(space, base, plants=plants, profile=Profile.step(0.1),
-                     t_end_s=budget.tune_t_end_s, mode=mode, weights=weights)
+                     t_end_s=budget.tune_t_end_s, mode=mode, weights=weights,
+                     margin_limits=margin_limits)
     x_base = space.clip(np.array([float(getattr(base, n.lower())) for n in names]))
     x0 = [x_base]
     if warm is not None:
@@ -98,6 +101,7 @@ def tune_slot(ctype: str, structure: str, mode: Mode, budget: Budget, seed: int,
         'plants': cost.plant_names, 'history_m2s': list(res.history), 'generations': gens,
         'start_x': space.to_dict(x_base),
         'warm_start_x': None if warm is None else space.to_dict(x0[1]), 'wall_s': wall,
+        'margin_limits': None if margin_limits is None else margin_limits.to_dict(),
         'config': cfg.to_params()})
 
 

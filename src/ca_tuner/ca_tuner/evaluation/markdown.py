@@ -81,6 +81,16 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
         'few seconds. The robust-tuned controllers are the primary ones in sections 3-9. Decision '
         'variables: Kp, Kd, Ka (paper structure), + k_pf (pressure feedback); the PID also '
         'tunes Ki. Bounds: `tune_offline.DEFAULT_BOUNDS`.\n')
+    ml = rep['cost'].get('margin_limits')
+    if ml:
+        add(f'**Margin constraints on** (`--margins`): every tuning cost adds a penalty unless '
+            f'the small-signal loop has phase margin >= {ml["min_phase_margin_deg"]:g} deg, '
+            f'gain margin >= {ml["min_gain_margin_db"]:g} dB and delay margin >= '
+            f'{ml["min_delay_margin_s"] * 1e3:g} ms at the nominal plant and all 32 corners, '
+            f'and >= {ml["min_nominal_phase_margin_deg"]:g} deg of phase margin at the nominal '
+            'plant (section 9 shows the margins reached).\n')
+    else:
+        add('Margin constraints off (`evaluate --margins` tunes with them).\n')
     add('![convergence](convergence.png)\n')
     rows = []
     for key in order:

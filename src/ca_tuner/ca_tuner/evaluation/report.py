@@ -83,6 +83,7 @@ from ca_tuner.evaluation.experiments import (
 from ca_tuner.evaluation.figures import write_figures
 from ca_tuner.evaluation.markdown import markdown_report
 from ca_tuner.evaluation.real_axis import run_real_axis
+from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import write_params_yaml
 from pneu_plant_sim.params import PlantParams
@@ -92,7 +93,7 @@ __all__ = ['run_evaluation']
 # ---------------------------------------------------------------------------- the run
 def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                    from_tuning: Sequence[str | Path] = (), progress: bool = True,
-                   command: Sequence[str] = ('evaluate',)) -> None:
+                   command: Sequence[str] = ('evaluate',), margins: bool = False) -> None:
     """Run every section and write ``out/report.md``, ``out/report.json``, ``out/data``.
 
     Parameters
@@ -109,6 +110,10 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
         Progress lines on stderr.
     command : sequence of str
         The command line recorded in the report.
+    margins : bool
+        Tune every slot with the margin constraints ``MarginLimits()`` in its cost (gain,
+        phase and delay margins at the nominal plant and the 32 corners; doc/tuning.md,
+        'Margins and margin constraints'). Slots read with ``from_tuning`` keep their gains.
 
     Raises
     ------
@@ -128,6 +133,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
 
     budget = Budget.quick() if quick else Budget.full()
     weights = cost_weights()
+    limits = MarginLimits() if margins else None
     loaded = [load_tuning(Path(d)) for d in from_tuning]
     walls: dict[str, float] = {}
     rep: dict[str, Any] = {
@@ -141,7 +147,8 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
             'definition': 'J = ISE + S^2 (w_os max(0, OS/100 - a_os) + w_sat sat_share + '
                           'w_sse sse/|S|) [m^2 s] (ca_tuner.scoring.cost.trajectory_cost), '
                           '0.1 m step at t = 0 from each plant\'s x_init',
-            'tuning_run_s': budget.tune_t_end_s, 'evaluation_run_s': budget.step_t_end_s},
+            'tuning_run_s': budget.tune_t_end_s, 'evaluation_run_s': budget.step_t_end_s,
+            'margin_limits': None if limits is None else limits.to_dict()},
         'primary_mode': PRIMARY_MODE, 'primary_controller': PRIMARY,
     }
     nominal = PlantParams.nominal()
@@ -169,7 +176,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                     if mode != 'nominal' and slot_key(ctype, structure, 'nominal') in tuned:
                         warm = tuned[slot_key(ctype, structure, 'nominal')].config
                     tuned[key] = tune_slot(ctype, structure, mode, budget, seed + k, weights,
-                                       log, warm)
+                                           log, warm, limits)
     order = [slot_key(c, s, m) for m in TUNING_MODES for s in STRUCTURES for c in CONTROLLER_TYPES]
     configs = {key: tuned[key].config for key in order}
     rep['controllers'] = order

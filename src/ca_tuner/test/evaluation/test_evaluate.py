@@ -272,3 +272,23 @@ def test_evaluate_real_axis_follows_from_the_move_benchmark(
             assert _close(wm['worst'], fresh['summary'][metric]['worst']), (set_name, metric)
             assert _close(wm['mean'], fresh['summary'][metric]['mean']), (set_name, metric)
         assert list(mine['settling_by_size_s']) == ['100']
+
+
+def test_evaluate_margins_option_tunes_with_the_margin_constraints(
+        tmp_path: Path, report: tuple[Path, dict[str, Any]]) -> None:
+    """--margins: the cost record and every tuned slot carry the limits, the report says so;
+    without it (the shared report) there are none."""
+    _, plain = report
+    assert plain['cost']['margin_limits'] is None
+    assert all(plain['tuning'][k]['margin_limits'] is None for k in plain['controllers'])
+    out = tmp_path / 'm'
+    assert main(['--out', str(out), '--quick', '--seed', '3', '--no-progress',
+                 '--margins']) == 0
+    rep = json.loads((out / 'report.json').read_text(encoding='utf-8'))
+    limits = rep['cost']['margin_limits']
+    assert limits['min_gain_margin_db'] == 6.0 and limits['min_phase_margin_deg'] == 35.0
+    assert all(rep['tuning'][k]['margin_limits'] == limits for k in rep['controllers'])
+    assert '**Margin constraints on**' in (out / 'report.md').read_text(encoding='utf-8')
+    # the shipped defaults meet the limits, so a margin-constrained tuning never ends worse
+    # than a penalty: its best cost is below the penalty weight
+    assert all(rep['tuning'][k]['cost_m2s'] < limits['weight'] for k in rep['controllers'])
