@@ -193,3 +193,79 @@ def test_tuner_killed_resumes_to_the_uninterrupted_result(spawn, tmp_path) -> No
     assert done_before >= POPULATION + 1
     for ep in episodes:
         assert read_trace(ep['bag']) is not None  # every completed episode's bag is intact
+
+
+#: gains tuned offline with the margin constraints (tune_offline --margins): they pass the
+#: margin limits (worst-corner gain margin 6.07 dB), and about half of their +-30 % trust region
+#: does not (a higher loop gain), so a warm-started run meets both kinds of candidate
+WARM_GAINS = {'kp': 13.07, 'kd': 0.1515, 'ka': 3.86}
+
+
+def test_tuner_warm_start_refuses_failing_margins_without_an_episode(spawn: Any, probe: Any,
+                                                                     tmp_path: Path) -> None:
+    """A warm start from a parameter file: the incumbent is the first episode, every candidate
+    lies in the trust region, and a candidate whose linear margins fail (margin_check 'auto':
+    on with a warm start) is refused without an episode: no bag, the refused cost. With seed 4
+    generation 0 holds two such candidates (computed from the seed alone, before any cost)."""
+    import yaml
+
+    from ca_tuner.optim.trust import TrustRegion
+    from ca_tuner.tuning.offline import offline_space
+    from ca_tuner.tuning.online import cost_weights, refused_cost
+    from it2flc_controller import ControllerConfig
+
+    warm = tmp_path / 'warm.yaml'
+    warm.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        **ControllerConfig().to_params(), **WARM_GAINS}}}))
+    _bring_up(spawn)
+    out = tmp_path / 'run'
+    proc = spawn.start('ca_tuner', 'tuner', [
+        '--ros-args', '-p', "namespaces:=['']", '-p', f'output_dir:={out}',
+        '-p', f'population:={POPULATION}', '-p', f'iterations:={ITERATIONS}', '-p', 'seed:=4',
+        '-p', 'hold_s:=0.1', '-p', 'episode_s:=0.5', '-p', 'axis_timeout_s:=60.0',
+        '-p', f'warm_start:={warm}'], label='tuner-warm')
+    rc = proc.wait(150)
+    assert rc == 0, spawn.log('tuner-warm')[-4000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    episodes = summary['episodes']
+    assert len(episodes) == N_EPISODES
+    assert episodes[0]['x'] == WARM_GAINS and episodes[0]['bag'] is not None
+    refused = [e for e in episodes if e['message'].startswith('refused: margins:')]
+    ran = [e for e in episodes if e not in refused]
+    assert sum(1 for e in refused if e['generation'] == 0) == 2, episodes
+    weights = cost_weights(summary['cost'], summary['weights']['failure'])
+    for e in refused:
+        assert e['bag'] is None and e['cost'] == refused_cost(weights), e
+        assert not (out / 'episodes' / f"gen{e['generation']:03d}_cand{e['candidate']:02d}"
+                    ).exists()
+    _check_bags_score_as_logged({**summary, 'episodes': ran})
+    space = offline_space(list(WARM_GAINS))
+    region = TrustRegion(space, list(WARM_GAINS.values()), radius=0.3)
+    gen0 = [list(e['x'].values()) for e in episodes if e['generation'] == 0]
+    assert region.contains(gen0)
+    assert summary['best_cost'] <= episodes[0]['cost']
+    assert _controller_params(probe, '', list(WARM_GAINS)) == summary['best_x']
+
+
+def test_tuner_warm_start_incumbent_failing_margins_exits_2(spawn: Any, tmp_path: Path
+                                                           ) -> None:
+    """A warm-start incumbent that fails the margin check stops the tuner before any episode:
+    exit 2, one error line naming the file and the failing margin, nothing written."""
+    import yaml
+
+    from it2flc_controller import ControllerConfig
+
+    # kp 5, kd 0.1, ka 12 (the former IT2 defaults) miss the gain margin: 4.43 dB
+    warm = tmp_path / 'fragile.yaml'
+    fragile = {**ControllerConfig().to_params(), 'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
+    warm.write_text(yaml.safe_dump({'/**': {'ros__parameters': fragile}}))
+    _bring_up(spawn)
+    out = tmp_path / 'run'
+    proc = spawn.start('ca_tuner', 'tuner', [
+        '--ros-args', '-p', f'output_dir:={out}', '-p', 'axis_timeout_s:=60.0',
+        '-p', f'warm_start:={warm}'], label='tuner-refused')
+    assert proc.wait(90) == 2, spawn.log('tuner-refused')[-3000:]
+    log = spawn.log('tuner-refused')
+    assert f"tuner: error: warm start '{warm}': the incumbent" in log
+    assert 'fails the margin check (margins: gain margin 4.43 dB < 6 dB' in log
+    assert not (out / 'episodes.jsonl').exists()

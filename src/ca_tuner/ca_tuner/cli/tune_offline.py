@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.methods import METHODS
+from ca_tuner.optim.trust import DEFAULT_RADIUS, DEFAULT_WIDEN
 from ca_tuner.scoring.cost import MODES, CostWeights
 from ca_tuner.tuning.offline import RUN_KEYS, run_offline
 
@@ -56,6 +57,22 @@ def build_parser() -> argparse.ArgumentParser:
                         'Kp,Kd,Ka,k_pf or e_sigma_upper[1])')
     p.add_argument('--base-params', default=None, metavar='YAML',
                    help='controller parameter file to start from (ROS 2 params YAML)')
+    p.add_argument('--warm-start', default=None, metavar='YAML',
+                   help='parameter file (e.g. the controller.yaml of an earlier run) whose '
+                        'values of the tuned variables are the incumbent: evaluated first, '
+                        'seeding the method, every candidate inside a trust region around it; '
+                        'also the base parameters unless --base-params is given')
+    p.add_argument('--trust-region', type=float, default=None, metavar='R',
+                   help='with --warm-start: relative half width of the trust region (default '
+                        f'{DEFAULT_RADIUS}: +-30 %% of each value; a linear variable near 0 gets '
+                        'R times a tenth of its range)')
+    p.add_argument('--trust-widen', type=float, default=None, metavar='F',
+                   help='with --warm-start: factor on the radius each time the incumbent '
+                        f'improves, up to the whole box (default {DEFAULT_WIDEN})')
+    p.add_argument('--margins', action='store_true',
+                   help='margin constraints in the cost (PM >= 35 deg, GM >= 6 dB, DM >= 3 ms '
+                        'at the nominal plant and the 32 corners, PM >= 45 deg nominal): gains '
+                        "that the online tuner's margin pre-check accepts")
     p.add_argument('--baselines', action='store_true',
                    help='also run random search and scipy DE with the same evaluation budget')
     p.add_argument('--resume', action='store_true',

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
         Variable,
         default_it2flc_space,
     )
+    from ca_tuner.optim.trust import TrustRegion, TrustRegionSolver, warm_start_solver
 
 _EXPORTS = {
     'BayesianOptimization': 'ca_tuner.optim.bo',
@@ -49,11 +50,15 @@ _EXPORTS = {
     'default_it2flc_space': 'ca_tuner.optim.space',
     'optimize': 'ca_tuner.optim.ca',
     'random_search': 'ca_tuner.optim.baselines',
+    'TrustRegion': 'ca_tuner.optim.trust',
+    'TrustRegionSolver': 'ca_tuner.optim.trust',
+    'warm_start_solver': 'ca_tuner.optim.trust',
 }
 
 __all__ = ['CMAES', 'METHODS', 'BayesianOptimization', 'CulturalAlgorithm',
            'DEFAULT_IT2FLC_BOUNDS', 'DifferentialEvolution', 'PENALTY_COST', 'RandomSearch',
-           'STATE_VERSION', 'SearchSpace', 'Variable', 'de_search', 'default_it2flc_space',
-           'make_solver', 'optimize', 'random_search', 'solver_from_state']
+           'STATE_VERSION', 'SearchSpace', 'TrustRegion', 'TrustRegionSolver', 'Variable',
+           'de_search', 'default_it2flc_space', 'make_solver', 'optimize', 'random_search',
+           'solver_from_state', 'warm_start_solver']
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

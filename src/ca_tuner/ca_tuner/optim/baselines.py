@@ -27,7 +27,8 @@ from ca_tuner.optim.solver import BatchSolver
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import TuneResult
 
-__all__ = ['DifferentialEvolution', 'RandomSearch', 'de_search', 'random_search']
+__all__ = ['DifferentialEvolution', 'RandomSearch', 'de_population_size', 'de_search',
+           'random_search']
 
 
 def random_search(
@@ -139,11 +140,17 @@ def de_search(
                         counter['nfev'], message, history)
 
 
+def de_population_size(space: SearchSpace, population: int) -> int:
+    """The DE population ``N = max(5, max(1, population // n) n)`` for a target
+    ``population`` (what :func:`de_search` and :class:`DifferentialEvolution` run)."""
+    return max(5, max(1, population // space.n) * space.n)
+
+
 def _de_sizes(space: SearchSpace, n_evals: int, population: int) -> tuple[int, int]:
     """Scipy's popsize multiplier and the DE generations for a budget (see de_search); scipy
     takes at least 5 individuals."""
     multiplier = max(1, population // space.n)
-    pop_n = max(5, multiplier * space.n)
+    pop_n = de_population_size(space, population)
     generations = n_evals // pop_n - 1
     if generations < 1:
         msg = (f'n_evals={n_evals!r} too small for a DE population of {pop_n} '
@@ -191,7 +198,9 @@ class DifferentialEvolution(BatchSolver):
     population of ``N = max(5, max(1, population // n) * n)`` individuals, ``budget // N - 1``
     generations (``max_batches`` = ``budget // N`` batches of N), vectorized, deferred
     updating, no polishing, tolerance 0 (it stops early only once its population has fully
-    converged); x0 (one row) is the first individual. With the same seed the result equals
+    converged); x0 of one row is the first individual, x0 of N rows the whole initial
+    population (scipy's ``init``, e.g. a warm start: :mod:`ca_tuner.optim.trust`). With the
+    same seed and no x0 the result equals
     ``de_search(fun, space, budget, rng, population=population)``.
 
     scipy's DE calls the cost function itself, so every ``ask`` runs it anew from the initial
@@ -205,9 +214,18 @@ class DifferentialEvolution(BatchSolver):
     packages = ('numpy', 'scipy')
     max_x0_rows = 1
 
+    def _x0_limit(self) -> int:
+        """One row (the first individual) or the whole population N."""
+        return de_population_size(self._space, self._p)
+
     def _setup(self) -> None:
         budget = self._p * (self._iterations + 1)
         self._multiplier, self._generations = _de_sizes(self._space, budget, self._p)
+        n_pop = de_population_size(self._space, self._p)
+        if self._x0 is not None and self._x0.shape[0] not in (1, n_pop):
+            msg = (f'x0 has {self._x0.shape[0]} rows; method \'de\' takes 1 (the first '
+                   f'individual) or {n_pop} (the initial population)')
+            raise TunerError(msg)
         self._next: NDArray[np.float64] | None = None
         self._scipy_done = False
         self._scipy_message = ''
@@ -235,13 +253,14 @@ class DifferentialEvolution(BatchSolver):
                 return told[j][1].copy()
             raise _Asked(np.atleast_2d(zt.T).copy())
 
-        x0 = None if self._x0 is None else self._x0[0]
+        x0 = None if self._x0 is None or self._x0.shape[0] > 1 else self._x0[0]
+        init: Any = 'latinhypercube' if self._x0 is None or x0 is not None else self._x0
         try:
             res = differential_evolution(
                 func, bounds=[tuple(b) for b in self._space.internal_bounds],
                 maxiter=self._generations, popsize=self._multiplier, vectorized=True,
                 updating='deferred', rng=rng_from_state(self._rng_state0), tol=0.0, atol=0.0,
-                polish=False, x0=x0)
+                polish=False, x0=x0, init=init)
         except _Asked as asked:
             self._next = asked.z
             return

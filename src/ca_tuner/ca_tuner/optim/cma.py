@@ -43,7 +43,10 @@ class CMAES(BatchSolver):
         Randomness source; the seed of ``cmaes`` is drawn from it once.
     x0 : array_like, shape (n,) or (1, n), optional
         Initial mean (inside the bounds); default the centre of the normalised box. It is
-        where the search starts, not a candidate of the first batch.
+        where the search starts, not a candidate of the first batch (unless ``evaluate_x0``).
+    evaluate_x0 : bool
+        With ``x0``: the first candidate of the first batch is the mean itself (told to
+        ``cmaes`` as one of the population; a warm start evaluates its incumbent first).
 
     Notes
     -----
@@ -66,8 +69,12 @@ class CMAES(BatchSolver):
     def __init__(self, space: SearchSpace, *, population: int = 20, iterations: int = 50,
                  sigma0: float = 0.3, target: float | None = None,
                  rng: np.random.Generator | int | None = None,
-                 x0: ArrayLike | None = None) -> None:
+                 x0: ArrayLike | None = None, evaluate_x0: bool = False) -> None:
         self._sigma0 = check_float('sigma0', sigma0, 0.0, 1.0, lo_open=True)
+        if not isinstance(evaluate_x0, bool):
+            msg = f'evaluate_x0 must be a bool, got {evaluate_x0!r}'
+            raise TunerError(msg)
+        self._evaluate_x0 = evaluate_x0
         super().__init__(space, population=population, iterations=iterations, target=target,
                          rng=rng, x0=x0)
 
@@ -80,6 +87,7 @@ class CMAES(BatchSolver):
             mean = np.full(n, 0.5)
         else:
             mean = np.clip((self._x0[0] - self._lo) / width, 0.0, 1.0)
+        self._mean0 = mean.copy()
         seed = int(self._gen.integers(0, 2**31 - 1))
         bounds = np.column_stack([np.zeros(n), np.ones(n)])
         try:
@@ -93,6 +101,8 @@ class CMAES(BatchSolver):
 
     def _propose(self) -> NDArray[np.float64]:
         z = np.array([self._cma.ask() for _ in range(self._p)], dtype=float)
+        if self._evaluate_x0 and self._x0 is not None and not self._told:
+            z[0] = self._mean0
         self._z = z
         return self._lo + z * (self._hi - self._lo)
 
@@ -109,7 +119,10 @@ class CMAES(BatchSolver):
         return super()._finished()
 
     def _config(self) -> dict[str, Any]:
-        return {**super()._config(), 'sigma0': self._sigma0}
+        config = {**super()._config(), 'sigma0': self._sigma0}
+        if self._evaluate_x0:  # absent from checkpoints written before the option
+            config['evaluate_x0'] = True
+        return config
 
     @property
     def sigma(self) -> float:

@@ -13,12 +13,16 @@ after the first; budget ``population * (iterations + 1)``), ``target``, ``rng`` 
 the CA also takes ``alpha``, ``beta``, ``acceptance``, ``competitions``, ``bounds_handling``,
 CMA-ES ``sigma0``, BO ``n_startup``. Every solver's ``state_dict()`` names its ``method``
 (a checkpoint without it is a CA one), and :func:`solver_from_state` rebuilds the right one.
+A warm start (:func:`optimize` with ``incumbent``) wraps the method's solver in a trust region
+(:mod:`ca_tuner.optim.trust`); its checkpoint has a ``trust_region`` key.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from typing import Any
+
+from numpy.typing import ArrayLike
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.common import FunBatch, Solver, run_solver
@@ -86,6 +90,9 @@ def solver_from_state(state: Mapping[str, Any]) -> Solver:
     if not isinstance(state, Mapping):
         msg = f'a checkpoint must be a mapping, got {type(state).__name__}'
         raise TunerError(msg)
+    if 'trust_region' in state:  # a warm-started run (ca_tuner.optim.trust)
+        from ca_tuner.optim.trust import TrustRegionSolver
+        return TrustRegionSolver.from_state(state)
     solver: Solver = solver_class(state.get('method', 'ca')).from_state(state)
     return solver
 
@@ -98,6 +105,9 @@ def optimize(
     callback: Callable[[TuneResult], bool | None] | None = None,
     checkpoint: Callable[[dict[str, Any]], None] | None = None,
     state: Mapping[str, Any] | None = None,
+    incumbent: ArrayLike | None = None,
+    trust_radius: float | None = None,
+    trust_widen: float | None = None,
     **kw: Any,
 ) -> TuneResult:
     """Minimize ``fun_batch`` over ``space`` with ``method`` (default ``'ca'``).
@@ -119,12 +129,24 @@ def optimize(
         As above.
     state : mapping, optional
         Resume from a checkpoint; then ``kw`` must be empty and ``space`` the checkpoint's.
+    incumbent : array_like, shape (n,), optional
+        Warm start (:func:`ca_tuner.optim.trust.warm_start_solver`): the method is seeded with
+        it, it is the first candidate evaluated, and every candidate stays in its trust
+        region; None (default): a cold start.
+    trust_radius, trust_widen : float, optional
+        The region's relative radius and widening factor (default
+        :data:`~ca_tuner.optim.trust.DEFAULT_RADIUS`, 0.3, and
+        :data:`~ca_tuner.optim.trust.DEFAULT_WIDEN`, 1.5); only with ``incumbent``.
     **kw
         Keywords of the method's solver (see :func:`make_solver`).
     """
+    if incumbent is None and (trust_radius is not None or trust_widen is not None):
+        msg = 'trust_radius and trust_widen need an incumbent (a warm start)'
+        raise TunerError(msg)
     if state is not None:
-        if kw:
-            msg = f'optimize(state=...) takes no solver keywords, got {sorted(kw)!r}'
+        if kw or incumbent is not None:
+            extra = sorted(kw) + (['incumbent'] if incumbent is not None else [])
+            msg = f'optimize(state=...) takes no solver keywords, got {extra!r}'
             raise TunerError(msg)
         stored = state.get('method', 'ca') if isinstance(state, Mapping) else None
         if method is not None and check_method(method) != stored:
@@ -132,6 +154,13 @@ def optimize(
                    f'it with method {stored!r} or start anew')
             raise TunerError(msg)
         solver = solver_from_state(state)
+    elif incumbent is not None:
+        from ca_tuner.optim.trust import DEFAULT_RADIUS, DEFAULT_WIDEN, warm_start_solver
+
+        solver = warm_start_solver(
+            'ca' if method is None else method, space, incumbent,
+            radius=DEFAULT_RADIUS if trust_radius is None else trust_radius,
+            widen=DEFAULT_WIDEN if trust_widen is None else trust_widen, **kw)
     else:
         solver = make_solver('ca' if method is None else method, space, **kw)
     return run_solver(solver, space, fun_batch, callback, checkpoint)

@@ -112,7 +112,7 @@ class BatchSolver:
         self._x0: NDArray[np.float64] | None = None
         if x0 is not None:
             guess = np.atleast_2d(space.check(x0))
-            limit = self._p if self.max_x0_rows is None else self.max_x0_rows
+            limit = self._x0_limit()
             if guess.shape[0] > limit:
                 msg = (f'x0 has {guess.shape[0]} rows, more than the {limit} that method '
                        f'{self.method!r} takes (population={self._p})')
@@ -133,6 +133,10 @@ class BatchSolver:
         self._setup()
 
     # -------------------------------------------------------------------- method hooks
+    def _x0_limit(self) -> int:
+        """Largest number of rows of x0 (:attr:`max_x0_rows`, None: the population)."""
+        return self._p if self.max_x0_rows is None else self.max_x0_rows
+
     def _setup(self) -> None:
         """Build the method's state from ``self._gen`` (called once, by the constructor)."""
 

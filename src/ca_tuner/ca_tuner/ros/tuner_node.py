@@ -17,7 +17,8 @@ and ``controller.yaml`` (``--params-file`` for the controller) and ``summary.jso
 Restarted with the same ``output_dir`` it resumes from ``checkpoint.json`` (the other settings
 must describe the same run). Exit codes: 0 done, 1 tuning failed (axis not answering, bag or
 checkpoint trouble), 2 bad parameters, or a controller started with ``gains_locked`` (read at
-start, before any episode: one error line naming the axis); Ctrl-C or SIGTERM stops it with
+start, before any episode: one error line naming the axis), or a warm-start incumbent that
+fails the margin pre-check; Ctrl-C or SIGTERM stops it with
 exit code 0 (the run resumes from its checkpoint).
 
 Several axes in lockstep each publish their own sim clock: start each pair with
@@ -66,6 +67,7 @@ from ca_tuner.tuning.settings import (
     safety_limits,
     solver_kwargs,
 )
+from ca_tuner.tuning.warm_start import online_checks
 from it2flc_controller import ControllerConfig
 from pneu_util.lifecycle import init
 
@@ -125,12 +127,19 @@ class TunerNode(Node):
                                    f'{space.bounds.tolist()}: not a candidate')
         weights = cost_weights(s['cost'], s['failure_cost'])
         limits = safety_limits(s)
+        checks = online_checks(s, self._base)  # warm start and margin pre-check
+        for line in checks.warnings:
+            self.get_logger().warn(line)
+        if checks.error is not None:
+            _error_line(checks.error)
+            return 2
 
         out = Path(s['output_dir'])
         self._s, self._weights, self._limits = s, weights, limits
         tuning = OnlineTuning(space, out, self._episode, len(self.runners),
                               log=self.get_logger().info, method=s['method'],
-                              ca_kwargs=solver_kwargs(s, x0))
+                              ca_kwargs=solver_kwargs(s, x0), precheck=checks.precheck,
+                              refused=refused_cost(weights))
         wall = time.monotonic()
         n_before = len(tuning.records)
         result = tuning.run()

@@ -274,6 +274,38 @@ class MarginLimits:
             v_dm = max(v_dm, _shortfall(m.delay_margin_s, self.min_delay_margin_s))
         return float(v_nom + v_pm + v_gm + v_dm)
 
+    def failures(self, named: Sequence[tuple[str, LoopMargins]]) -> list[str]:
+        """What misses the limits, one phrase each (empty if nothing: exactly when
+        :meth:`violation` is 0), for margins at named plants, the nominal one first (as
+        :func:`margins_at_plants` returns them).
+
+        E.g. ``['gain margin 4.43 dB < 6 dB at M+ b- ...']``: per limit the worst plant; an
+        unstable linearization or an undefined (NaN) margin is named as such.
+        """
+        if not named:
+            msg = 'no margins given'
+            raise TunerError(msg)
+        out = [f'closed loop unstable at {name}' for name, m in named
+               if not m.closed_loop_stable]
+        if out:
+            return out
+        checks = [('nominal phase margin', 'phase_margin_deg', 'deg', 1.0,
+                   self.min_nominal_phase_margin_deg, named[:1]),
+                  ('phase margin', 'phase_margin_deg', 'deg', 1.0, self.min_phase_margin_deg,
+                   named),
+                  ('gain margin', 'gain_margin_db', 'dB', 1.0, self.min_gain_margin_db, named),
+                  ('delay margin', 'delay_margin_s', 'ms', 1e3, self.min_delay_margin_s, named)]
+        for label, attr, unit, k, limit, where in checks:
+            values = [(float(getattr(m, attr)), name) for name, m in where]
+            nan = [name for v, name in values if math.isnan(v)]
+            if nan:
+                out.append(f'{label} undefined at {nan[0]}')
+                continue
+            worst, name = min(values)
+            if _shortfall(worst, limit) > 0.0:
+                out.append(f'{label} {worst * k:.3g} {unit} < {limit * k:.3g} {unit} at {name}')
+        return out
+
     def penalty(self, nominal: LoopMargins, plants: Sequence[LoopMargins]) -> float:
         """``weight (1 + V)`` [m^2 s] if ``V > 0``, else 0 (module docstring)."""
         v = self.violation(nominal, plants)

@@ -6,7 +6,10 @@ proposes a population per generation; :func:`ca_tuner.scoring.cost.make_cost` sc
 batched closed-loop run (population x plants). After every generation the solver's
 ``state_dict`` is
 written atomically to ``OUT/checkpoint.json`` (with the run's settings), so ``--resume``
-continues to exactly the result of an uninterrupted run. At the end it writes
+continues to exactly the result of an uninterrupted run. A warm start (``--warm-start
+PARAMS.yaml``, e.g. the ``controller.yaml`` of an earlier run) makes the file's values of the
+tuned variables the incumbent: it is evaluated first, seeds the method and bounds every
+candidate to a trust region around it (:mod:`ca_tuner.optim.trust`). At the end it writes
 ``controller.yaml`` (ROS parameters for the ``controller`` node, key ``/**`` so that it applies
 under any namespace), ``tuning.json`` and
 PNG plots (:mod:`ca_tuner.tuning.offline_plots`). The command line is
@@ -30,8 +33,9 @@ The gains trade off along a ridge (``Ka Kp`` sets the small-signal gain), which 
 straight; a random scan of 2000 candidates on the nominal plant put every good candidate
 inside these boxes, away from the edges except ``Ka`` with pressure feedback.
 
-This module is about 400 lines: the run, its settings and outputs; the plots are in
-:mod:`ca_tuner.tuning.offline_plots` and the command line in :mod:`ca_tuner.cli.tune_offline`.
+This module is about 480 lines: the run, its settings (with the warm start's) and outputs;
+the plots are in :mod:`ca_tuner.tuning.offline_plots`, the warm-start file in
+:mod:`ca_tuner.tuning.warm_start` and the command line in :mod:`ca_tuner.cli.tune_offline`.
 """
 
 from __future__ import annotations
@@ -45,16 +49,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_safe, write_text_atomic
-from ca_tuner.optim.baselines import DifferentialEvolution, de_search, random_search
+from ca_tuner.optim.baselines import de_search, random_search
 from ca_tuner.optim.methods import check_method, make_solver, solver_from_state
 from ca_tuner.optim.space import SearchSpace, Variable
+from ca_tuner.optim.trust import (
+    DEFAULT_RADIUS,
+    DEFAULT_WIDEN,
+    TrustRegionSolver,
+    warm_start_solver,
+)
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
+from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline_plots import plot_run
+from ca_tuner.tuning.warm_start import warm_start_point
 from it2flc_controller import PARAM_RANGES, ControllerConfig
 from it2flc_controller.errors import FuzzyError
 
@@ -179,13 +192,28 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
 #: ``tune_offline`` options.
 RUN_KEYS = ('controller_type', 'mode', 'method', 'population', 'iterations', 'alpha', 'beta',
             'acceptance', 'seed', 'step', 't_end', 'bounds', 'vars', 'base_params',
-            'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse')
+            'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse',
+            'warm_start', 'trust_region', 'trust_widen', 'margins')
 
 
 class OfflineSetup:
-    """Everything a run needs, derived from the settings."""
+    """Everything a run needs, derived from the settings.
 
-    def __init__(self, s: dict[str, Any], base_params: dict[str, Any] | None) -> None:
+    Parameters
+    ----------
+    s : dict
+        The run's settings (:data:`RUN_KEYS`; those added later may be absent, as in an older
+        checkpoint).
+    base_params : dict or None
+        Controller parameters to start from (``--base-params``, else the warm-start file's).
+    warm_params : dict or None
+        The warm-start file's parameters (``--warm-start``): its values of the tuned variables
+        are the incumbent (:attr:`incumbent`).
+    """
+
+    def __init__(self, s: dict[str, Any], base_params: dict[str, Any] | None,
+                 warm_params: dict[str, Any] | None = None) -> None:
+
         try:
             self.method = check_method(s.get('method', 'ca'))  # checkpoints before methods: ca
         except TunerError as err:
@@ -221,16 +249,35 @@ class OfflineSetup:
                                   overshoot_allow=s['overshoot_allow'],
                                   saturation=s['w_saturation'], sse=s['w_sse'])
         self.profile = Profile.step(s['step'])
+        limits = MarginLimits() if s.get('margins') else None
         self.cost: BatchCost = make_cost(self.space, self.base, profile=self.profile,
-                                         t_end_s=s['t_end'], mode=s['mode'], weights=weights)
+                                         t_end_s=s['t_end'], mode=s['mode'], weights=weights,
+                                         margin_limits=limits)
         self.nominal_cost: BatchCost | None = None
         if s['mode'] != 'nominal':
             self.nominal_cost = make_cost(self.space, self.base, profile=self.profile,
-                                          t_end_s=s['t_end'], mode='nominal', weights=weights)
-        # The search starts from the base gains (the CA's and DE's first individual, the first
-        # candidate of random and bo, the CMA-ES mean), clipped into the box.
-        x_base = [self._base_value(n) for n in self.space.names]
-        self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
+                                          t_end_s=s['t_end'], mode='nominal', weights=weights,
+                                          margin_limits=limits)
+        # A cold start begins at the base gains (the CA's and DE's first individual, the first
+        # candidate of random and bo, the CMA-ES mean), clipped into the box; a warm start at
+        # the incumbent, inside its trust region.
+        self.incumbent: NDArray[np.float64] | None = None
+        self.trust: dict[str, float] = {}
+        warm = s.get('warm_start')
+        if warm is not None:
+            assert warm_params is not None, 'a warm start needs the file it names'
+            self.incumbent = warm_start_point(warm_params, self.space, str(warm))
+            radius, widen = s.get('trust_region'), s.get('trust_widen')
+            self.trust = {'radius': DEFAULT_RADIUS if radius is None else float(radius),
+                          'widen': DEFAULT_WIDEN if widen is None else float(widen)}
+        elif s.get('trust_region') is not None or s.get('trust_widen') is not None:
+            msg = '--trust-region and --trust-widen need --warm-start'
+            raise TunerError(msg)
+        if self.incumbent is not None:
+            self.x_base = self.incumbent
+        else:
+            x_base = [self._base_value(n) for n in self.space.names]
+            self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
         self.population = int(s['population'])
         self.solver_kw: dict[str, Any] = dict(population=s['population'],
                                               iterations=s['iterations'])
@@ -260,7 +307,8 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
     resume : bool
         Continue from ``out/checkpoint.json``.
     base_params_file : str, optional
-        Controller parameter file to start from (not with ``resume``).
+        Controller parameter file to start from (not with ``resume``); with a warm start and
+        no such file, the warm-start file is the base.
     baselines, plots, progress : bool
         Also run random search and DE; write the PNG plots; show a progress bar on stderr.
     stop_after : int, optional
@@ -286,12 +334,22 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
             raise TunerError(msg)
         settings = ckpt['settings']
         base_params = ckpt.get('base_params')
+        warm_params = ckpt.get('warm_start_params')
         generations = list(ckpt.get('generations', []))
         wall_before = float(ckpt.get('ca_wall_s', 0.0))
     else:
         assert settings is not None, 'settings are needed unless resuming'
         base_params = load_params_yaml(base_params_file) if base_params_file else None
-    setup = OfflineSetup(settings, base_params)
+        warm_params = None
+        if settings.get('warm_start') is not None:
+            try:
+                warm_params = load_params_yaml(settings['warm_start'])
+            except TunerError as err:
+                msg = f'--warm-start: {err}'
+                raise TunerError(msg) from err
+            if base_params is None:
+                base_params = dict(warm_params)
+    setup = OfflineSetup(settings, base_params, warm_params)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -302,13 +360,15 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         if solver.space != setup.space:
             msg = '--resume: the checkpoint space does not match its settings'
             raise TunerError(msg)
+    elif setup.incumbent is not None:
+        solver = warm_start_solver(setup.method, setup.space, setup.incumbent,
+                                   rng=settings['seed'], **setup.trust, **setup.solver_kw)
     else:
         solver = make_solver(setup.method, setup.space, rng=settings['seed'],
                              x0=setup.x_base[None, :], **setup.solver_kw)
 
-    total = settings['iterations'] + 1
-    if isinstance(solver, DifferentialEvolution):
-        total = solver.max_batches
+    max_batches = getattr(solver, 'max_batches', None)  # DE rounds its budget
+    total = settings['iterations'] + 1 if max_batches is None else int(max_batches)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -323,7 +383,8 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         generations.append({'nit': res.nit, 'nfev': res.nfev, 'best_cost': res.fun,
                             'wall_s': wall_before + time.perf_counter() - t_ca})
         ckpt = {'version': _CHECKPOINT_VERSION, 'settings': settings,
-                'base_params': base_params, 'generations': generations,
+                'base_params': base_params, 'warm_start_params': warm_params,
+                'generations': generations,
                 'ca_wall_s': wall_before + time.perf_counter() - t_ca,
                 'ca': solver.state_dict()}
         write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
@@ -341,8 +402,9 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         bar.close()
     ca_wall = wall_before + time.perf_counter() - t_ca
     result = solver.result()
+    region = solver.region.state_dict() if isinstance(solver, TrustRegionSolver) else None
     _finish(out, settings, setup, result, generations, ca_wall, t_start,
-            run_baselines=baselines, plots=plots)
+            run_baselines=baselines, plots=plots, trust_region=region)
     return 0
 
 
@@ -353,7 +415,8 @@ def _result_dict(res: TuneResult, wall_s: float) -> dict[str, Any]:
 
 def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: TuneResult,
             generations: list[dict[str, Any]], ca_wall: float, t_start: float, *,
-            run_baselines: bool, plots: bool) -> None:
+            run_baselines: bool, plots: bool, trust_region: dict[str, Any] | None = None
+            ) -> None:
     cost = setup.cost
     budget = int(result.nfev)
     baselines: dict[str, Any] = {}
@@ -403,6 +466,9 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
                   'metrics_nominal': (None if ev_nom.metrics[1][0] is None
                                       else ev_nom.metrics[1][0].to_dict())},
         'improvement_factor': improvement,
+        'warm_start': None if setup.incumbent is None else {
+            'file': settings.get('warm_start'), 'incumbent': setup.space.to_dict(setup.incumbent),
+            'trust_region': trust_region},
         'baselines': baselines,
         'wall_s': {'ca': ca_wall, 'baselines': baselines_wall,
                    'total': time.perf_counter() - t_start,

@@ -27,12 +27,13 @@ Cost of an episode (:func:`trace_cost`), the same function as offline
 steady-state-error penalties of ``CostWeights()``. A failed episode (aborted by the safety
 limits or a timeout, an end stop reached, a non-finite position, divergence) costs
 ``failure (1 + min(ISE / (S^2 T), 1))``, and a candidate the controller refused (no bag)
-costs ``2 failure``: large, finite, graded.
+costs ``2 failure``: large, finite, graded. So does a candidate that a ``precheck`` refuses
+(e.g. the margin pre-check, :mod:`ca_tuner.tuning.warm_start`): it is never run.
 
 This module is longer than 400 lines: one concept (the online tuning run), its episode
 records and their log and checkpoint, which only this run writes and reads.
 
-Length: about 470 lines, 40 of them the description above; the episode record, its log and the
+Length: about 520 lines, 40 of them the description above; the episode record, its log and the
 tuning loop that writes them share one file format and are kept together.
 """
 
@@ -316,11 +317,21 @@ class OnlineTuning:
     method : str
         One of :data:`ca_tuner.optim.methods.METHODS` (default ``'ca'``); a checkpoint of
         another method in ``output_dir`` is refused.
+    precheck : callable, optional
+        ``precheck(x) -> reason or None``, asked for every candidate before its episode
+        (e.g. :class:`ca_tuner.tuning.warm_start.MarginCheck`): a reason refuses the candidate
+        without running it: ``evaluate`` is not called, the record (no bag, message
+        ``'refused: <reason>'``) costs ``refused`` and is logged like an episode.
+    refused : float
+        Cost of a refused candidate [m^2 s] (default :func:`refused_cost` of the default
+        weights, 2e3).
     """
 
     def __init__(self, space: SearchSpace, output_dir: Path | str, evaluate: Evaluate,
                  n_workers: int = 1, *, ca_kwargs: Mapping[str, Any] | None = None,
-                 log: Callable[[str], None] = print, method: str = 'ca') -> None:
+                 log: Callable[[str], None] = print, method: str = 'ca',
+                 precheck: Callable[[dict[str, float]], str | None] | None = None,
+                 refused: float | None = None) -> None:
         if n_workers < 1:
             msg = f'n_workers must be >= 1, got {n_workers!r}'
             raise TunerError(msg)
@@ -333,6 +344,8 @@ class OnlineTuning:
         self._n_workers = int(n_workers)
         self._ca_kwargs = dict(ca_kwargs or {})
         self._log = log
+        self._precheck = precheck
+        self._refused = refused_cost(CostWeights()) if refused is None else float(refused)
         self._episode_log = _EpisodeLog(self.output_dir / LOG_NAME)
         self.records: list[EpisodeRecord] = self._episode_log.load()
         self._generation = 0
@@ -388,14 +401,17 @@ class OnlineTuning:
         t0 = time.monotonic()
         costs = np.full(X.shape[0], np.nan)
         todo: queue.Queue[tuple[int, dict[str, float]]] = queue.Queue()
+        reused = 0
         for i, row in enumerate(X):
             x = self.space.to_dict(row)
             rec = self._logged(g, i, x)
             if rec is not None:
                 costs[i] = rec.cost
+                reused += 1
+            elif (rec := self._refuse(g, i, x)) is not None:
+                costs[i] = rec.cost
             else:
                 todo.put((i, x))
-        reused = X.shape[0] - todo.qsize()
         if reused:
             self._log(f'generation {g}: {reused} episode(s) taken from the log (resumed)')
         errors: list[BaseException] = []
@@ -436,6 +452,22 @@ class OnlineTuning:
         self._log(f'generation {g}: best {float(np.min(costs)):.6g} of {X.shape[0]} in '
                   f'{time.monotonic() - t0:.1f} s wall ({len(done)} episodes logged)')
         return costs
+
+    def _refuse(self, g: int, i: int, x: dict[str, float]) -> EpisodeRecord | None:
+        """The logged record of candidate ``x`` if the pre-check refuses it, else None."""
+        if self._precheck is None:
+            return None
+        t0 = time.monotonic()
+        why = self._precheck(x)
+        if why is None:
+            return None
+        rec = EpisodeRecord(g, i, dict(x), self._refused, False, True, f'refused: {why}',
+                            None, '', time.monotonic() - t0)
+        self._episode_log.append(rec)
+        self.records.append(rec)
+        self._log(f'gen {g} cand {i} refused without an episode, cost {rec.cost:.6g} '
+                  f'({why}) x={_fmt_x(x)}')
+        return rec
 
     def run(self) -> TuneResult:
         """Run (or resume) to the end of the budget; returns the method's result."""

@@ -18,10 +18,12 @@ from typing import Any, NamedTuple, TypeVar
 from ca_tuner.bags.io import STORAGES
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.methods import check_method
-from ca_tuner.scoring.cost import resolve_variable
+from ca_tuner.optim.trust import DEFAULT_RADIUS, DEFAULT_WIDEN
+from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.tuning.episode_monitor import SafetyLimits
-from ca_tuner.tuning.offline import offline_space
+from ca_tuner.tuning.offline import load_params_yaml, offline_space
 from ca_tuner.tuning.online import COSTS
+from ca_tuner.tuning.warm_start import candidate_values, margin_check_on, warm_start_point
 
 T = TypeVar('T')
 
@@ -74,21 +76,47 @@ PARAMS: dict[str, tuple[Any, str]] = {
     'max_gap_s': (0.02, 'rerun an episode whose recorded states have a longer gap [s]'),
     'max_retries': (3, 'reruns of an invalid episode before the tuner gives up [-]'),
     'axis_timeout_s': (30.0, 'wait this long for each axis to come up [s, wall]'),
+    'warm_start': ('', "parameter file (e.g. tune_offline's controller.yaml) whose values of the "
+                       'variables are the incumbent: evaluated first, seeding the method, inside '
+                       'a trust region; empty: a cold start'),
+    'trust_region': (DEFAULT_RADIUS, 'warm start: relative half width of the trust region around '
+                                     'the incumbent [-] (0.3: +-30 %; a linear variable near 0: '
+                                     'that share of a tenth of its range)'),
+    'trust_widen': (DEFAULT_WIDEN, 'warm start: factor on the trust region radius each time the '
+                                   'incumbent improves, up to the whole box [-]'),
+    'margin_check': ('auto', "refuse without an episode a candidate whose linear margins miss "
+                             "the limits: 'on', 'off' or 'auto' (on with a warm start)"),
+    'min_phase_margin_deg': (MarginLimits.min_phase_margin_deg,
+                             'margin check: phase margin at every plant [deg]'),
+    'min_gain_margin_db': (MarginLimits.min_gain_margin_db,
+                           'margin check: gain margin at every plant [dB]'),
+    'min_delay_margin_s': (MarginLimits.min_delay_margin_s,
+                           'margin check: delay margin at every plant [s]'),
+    'min_nominal_phase_margin_deg': (MarginLimits.min_nominal_phase_margin_deg,
+                                     'margin check: phase margin at the nominal plant [deg]'),
 }
+
+#: the margin limits among :data:`PARAMS` (fields of MarginLimits)
+MARGIN_PARAMS = ('min_phase_margin_deg', 'min_gain_margin_db', 'min_delay_margin_s',
+                 'min_nominal_phase_margin_deg')
 
 #: parameters that must be finite and positive
 POSITIVE = ('hold_s', 'episode_s', 'episode_timeout_s', 'axis_timeout_s', 'failure_cost',
             'end_stop_m', 'max_error_m', 'max_saturated_s', 'setpoint_timeout_s',
-            'settle_timeout_s', 'max_gap_s')
+            'settle_timeout_s', 'max_gap_s', 'trust_region')
 
 
 def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     """The tuner's settings from the parameter ``values`` (every name of :data:`PARAMS`; an
     empty array as ``[]``), checked.
 
-    Namespaces are normalized to ``'/name'`` (``''`` for the root); key ``'space'`` is added:
+    Namespaces are normalized to ``'/name'`` (``''`` for the root); keys added: ``'space'``,
     the search space of ``variables`` with the bounds given, or the defaults of
-    :func:`~ca_tuner.tuning.offline.offline_space` when both bound arrays are empty.
+    :func:`~ca_tuner.tuning.offline.offline_space` when both bound arrays are empty;
+    ``'incumbent'`` (the warm start's values of the variables, or None) and
+    ``'warm_start_params'`` (the file's parameters, or None); ``'margin_limits'``
+    (:class:`~ca_tuner.scoring.margins.MarginLimits` when the margin pre-check is on, else
+    None).
 
     Raises
     ------
@@ -96,7 +124,10 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
         Naming the bad value: an unknown method, repeated or no namespaces, unknown storage
         or cost, a
         non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
-        ``iterations < 0``, ``population < 2``, bounds not one per variable.
+        ``iterations < 0``, ``population < 2``, bounds not one per variable; a warm-start
+        file that cannot be read, lacks a variable or holds a value outside the bounds; a
+        trust region radius <= 0 or widening factor < 1; an unknown ``margin_check`` or a
+        negative margin limit.
     """
     s = {name: values[name] for name in PARAMS}
     check_method(s['method'])
@@ -118,18 +149,37 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
         raise TunerError(f'lower_bounds {lo!r} and upper_bounds {hi!r} need one value per '
                          f'variable {names!r} (or both empty for the defaults)')
     s['space'] = offline_space(names, dict(zip(names, zip(lo, hi))) if lo else None)
+    s['incumbent'] = s['warm_start_params'] = None
+    if s['warm_start']:
+        try:
+            s['warm_start_params'] = load_params_yaml(s['warm_start'])
+        except TunerError as err:
+            raise TunerError(f'warm_start: {err}') from err
+        s['incumbent'] = warm_start_point(s['warm_start_params'], s['space'],
+                                          s['warm_start']).tolist()
+    if not (math.isfinite(s['trust_widen']) and s['trust_widen'] >= 1.0):
+        raise TunerError(f"trust_widen = {s['trust_widen']!r} must be at least 1")
+    s['margin_limits'] = None
+    if margin_check_on(s['margin_check'], s['incumbent'] is not None):
+        s['margin_limits'] = MarginLimits(**{k: s[k] for k in MARGIN_PARAMS})
     return s
 
 
 def solver_kwargs(settings: Mapping[str, Any],
                   x0: Sequence[Sequence[float]] | None = None) -> dict[str, Any]:
-    """Keywords of :func:`ca_tuner.optim.methods.make_solver` for checked ``settings``:
+    """Keywords of :func:`ca_tuner.optim.methods.optimize` for checked ``settings``:
     population, iterations, the seed as rng, ``x0`` (the first candidates; the CMA-ES mean),
     and for ``method='ca'`` alpha, beta and acceptance (the other methods do not take them).
+    With a warm start: ``incumbent``, ``trust_radius`` and ``trust_widen`` instead of ``x0``
+    (the warm start seeds the method itself, so ``x0``, e.g. the current gains, is left out).
     """
     kw: dict[str, Any] = {'population': settings['population'],
                           'iterations': settings['iterations'], 'rng': settings['seed'],
                           'x0': None if x0 is None else [list(row) for row in x0]}
+    if settings.get('incumbent') is not None:
+        del kw['x0']
+        kw.update(incumbent=list(settings['incumbent']), trust_radius=settings['trust_region'],
+                  trust_widen=settings['trust_widen'])
     if settings['method'] == 'ca':
         kw.update(alpha=settings['alpha'], beta=settings['beta'],
                   acceptance=settings['acceptance'])
@@ -145,17 +195,6 @@ def safety_limits(settings: Mapping[str, Any]) -> SafetyLimits:
 def plain_params(params: Mapping[str, Any]) -> dict[str, Any]:
     """Parameter values with arrays (rclpy gives ``array.array``) as lists."""
     return {k: list(v) if isinstance(v, (array.array, tuple)) else v for k, v in params.items()}
-
-
-def candidate_values(names: Sequence[str], params: Mapping[str, Any]) -> list[float]:
-    """Current values of the decision variables ``names`` from controller ``params``."""
-    out = []
-    for name in names:
-        field_name, index = resolve_variable(name)
-        value = params[field_name]
-        out.append(float(value[0 if index is None else index]
-                         if isinstance(value, (list, tuple)) else value))
-    return out
 
 
 def gains_locked_reason(locked: Mapping[str, Any]) -> str | None:
@@ -212,6 +251,6 @@ def retry_invalid(attempt: Callable[[], T | Invalid], max_retries: int, *, where
     raise TunerError(f'{where}: {1 + max_retries} invalid episodes in a row, last: {why}')
 
 
-__all__ = ['DOUBLE_ARRAY', 'PARAMS', 'POSITIVE', 'Invalid', 'candidate_values',
+__all__ = ['DOUBLE_ARRAY', 'MARGIN_PARAMS', 'PARAMS', 'POSITIVE', 'Invalid', 'candidate_values',
            'check_settings', 'gains_locked_reason', 'plain_params', 'retry_invalid',
            'safety_limits', 'solver_kwargs']

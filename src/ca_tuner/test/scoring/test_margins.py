@@ -178,3 +178,23 @@ def test_default_it2_tolerates_3_ms_of_command_delay_as_its_delay_margin_predict
     assert base < delayed < 1.0, (base, delayed)
     assert settling(round(0.5 * dm / 1e-3)) < 3.0
     assert settling(round(1.25 * dm / 1e-3)) == math.inf
+
+
+def test_failures_name_what_the_violation_counts() -> None:
+    """failures() is empty exactly when violation() is 0 and names each missed limit at its
+    worst plant (an unstable plant, a NaN margin as such)."""
+    lim = MarginLimits()
+    assert lim.failures([('nominal', _m()), ('c1', _m())]) == []
+    assert lim.failures([('nominal', _m(pm=40.0)), ('c1', _m(gm=4.0)), ('c2', _m(dm=0.001))]) \
+        == ['nominal phase margin 40 deg < 45 deg at nominal',
+            'gain margin 4 dB < 6 dB at c1', 'delay margin 1 ms < 3 ms at c2']
+    assert lim.failures([('nominal', _m()), ('c1', _m(stable=False))]) == [
+        'closed loop unstable at c1']
+    assert lim.failures([('nominal', _m(gm=math.nan))]) == ['gain margin undefined at nominal']
+    for cfg in (ControllerConfig(), PID, ControllerConfig(kp=13.07, kd=0.1515, ka=3.86),
+                ControllerConfig(controller_type='t1')):
+        named = margins_at_plants(cfg)
+        v = lim.violation(named[0][1], [m for _, m in named[1:]])
+        assert (v == 0.0) == (lim.failures(named) == []), cfg
+    with pytest.raises(TunerError, match='no margins given'):
+        lim.failures([])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -114,3 +115,90 @@ def test_online_candidate_params_sets_array_elements() -> None:
     base = {'kp': 5.0, 'e_sigma_upper': [0.5, 0.6, 0.7]}
     assert candidate_params({'Kp': 2.0, 'e_sigma_upper[1]': 0.9}, base) == {
         'kp': 2.0, 'e_sigma_upper': [0.5, 0.9, 0.7]}
+
+
+WARM = {**CA, 'incumbent': [10.0, 0.3], 'trust_radius': 0.3}
+
+
+@pytest.mark.parametrize('method', ['ca', 'de', 'random', 'cmaes', 'bo'])
+def test_online_warm_start_resumes_to_the_uninterrupted_result(tmp_path: Path, method: str
+                                                               ) -> None:
+    """Warm-started: the incumbent is the first episode; killed mid-generation and resumed, the
+    run ends where the uninterrupted one does, re-running only the interrupted episode."""
+    ref = OnlineTuning(SPACE, tmp_path / 'ref', _Fake(), ca_kwargs=WARM, method=method)
+    expected = ref.run()
+    assert ref.records[0].x == {'kp': 10.0, 'kd': 0.3}
+    assert (ref.records[0].generation, ref.records[0].candidate) == (0, 0)
+    fake = _Fake(fail_at=6)
+    with pytest.raises(KeyboardInterrupt):
+        OnlineTuning(SPACE, tmp_path / 'run', fake, ca_kwargs=WARM, method=method).run()
+    again = _Fake()
+    resumed = OnlineTuning(SPACE, tmp_path / 'run', again, ca_kwargs=WARM, method=method)
+    result = resumed.run()
+    assert resumed.resumed and again.calls[0] == divmod(6, 5 if method == 'de' else 4)
+    assert len(fake.calls) + len(again.calls) == expected.nfev == result.nfev
+    np.testing.assert_array_equal(result.x, expected.x)
+    assert result.fun == expected.fun and result.history == expected.history
+    # the incumbent is the optimum of the fake cost: the region never widens, every
+    # candidate lies within +-30 % of it
+    for rec in ref.records + resumed.records:
+        assert 7.0 - 1e-9 <= rec.x['kp'] <= 13.0 + 1e-9
+        assert 0.21 - 1e-9 <= rec.x['kd'] <= 0.39 + 1e-9
+
+
+# ------------------------------------------------------------------- the margin pre-check
+def _margin_check() -> Any:
+    from ca_tuner.scoring.margins import MarginLimits
+    from ca_tuner.tuning.warm_start import MarginCheck
+    from it2flc_controller import ControllerConfig
+
+    return MarginCheck(MarginLimits(), ControllerConfig().to_params())
+
+
+#: the former shipped IT2 defaults: worst-corner gain margin 4.4 dB < 6 dB
+FAILS = {'kp': 5.0, 'kd': 0.1, 'ka': 12.0}
+#: gains tuned with the margin constraints (tune_offline --margins): every margin passes
+PASSES = {'kp': 13.07, 'kd': 0.1515, 'ka': 3.86}
+GAINS = SearchSpace([Variable('kp', 0.5, 50.0, log=True), Variable('kd', 0.001, 2.0, log=True),
+                     Variable('ka', 1.0, 100.0, log=True)])
+
+
+def test_margin_check_names_what_fails() -> None:
+    check = _margin_check()
+    why = check.refusal(FAILS)
+    assert why is not None and why.startswith('margins: gain margin 4.43 dB < 6 dB at ')
+    assert 'phase margin' not in why and 'delay' not in why
+    assert check.refusal(PASSES) is None
+    assert (check.n_checked, check.n_refused) == (2, 1)
+    unstable = check.refusal({'kp': 50.0, 'kd': 0.001, 'ka': 100.0})
+    assert unstable is not None and 'closed loop unstable at nominal' in unstable
+
+
+def test_refused_candidate_runs_no_episode(tmp_path: Path) -> None:
+    """A candidate that fails the margins is scored as refused without calling evaluate: no
+    bag, the refused cost, logged and resumable like an episode; the others run."""
+    calls: list[dict[str, float]] = []
+
+    def evaluate(worker: int, g: int, i: int, x: dict[str, float], bag: Path) -> EpisodeRecord:
+        calls.append(dict(x))
+        bag.mkdir()
+        return EpisodeRecord(g, i, x, 1e-3 * (1.0 + abs(np.log10(x['kp'] / 13.0))), True,
+                             False, 'completed', str(bag))
+
+    kw = {'population': 3, 'iterations': 0, 'rng': 0,
+          'x0': [list(FAILS.values()), list(PASSES.values())]}
+    tuning = OnlineTuning(GAINS, tmp_path, evaluate, ca_kwargs=kw, precheck=_margin_check(),
+                          refused=2000.0)
+    result = tuning.run()
+    first = tuning.records[0]
+    assert (first.generation, first.candidate) == (0, 0)
+    assert first.x == pytest.approx(FAILS, rel=1e-12)
+    assert first.cost == 2000.0 and first.bag is None and not first.completed and first.failed
+    assert first.message.startswith('refused: margins: gain margin')
+    assert not any(x == pytest.approx(FAILS, rel=1e-12) for x in calls)
+    assert any(x == pytest.approx(PASSES, rel=1e-12) for x in calls)
+    assert len(calls) == 3 - sum(r.message.startswith('refused') for r in tuning.records)
+    assert result.fun < 2000.0
+    assert not (tmp_path / 'episodes' / episode_name(0, 0)).exists()
+    logged = (tmp_path / 'episodes.jsonl').read_text().splitlines()
+    assert len(logged) == 3 and '"bag": null' in logged[0]

@@ -135,3 +135,85 @@ def test_gains_locked_reason_names_each_locked_axis() -> None:
     assert reason.startswith("axis '/', '/c': gains locked: its controller was started with "
                              'gains_locked = true')
     assert "'/b'" not in reason and 'gains_locked:=false' in reason
+
+
+def _warm_file(tmp_path: Any, **params: Any) -> str:
+    import yaml
+
+    from it2flc_controller import ControllerConfig
+
+    values = {**ControllerConfig().to_params(), **params}
+    path = tmp_path / 'controller.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': values}}))
+    return str(path)
+
+
+def test_warm_start_settings(tmp_path: Any) -> None:
+    """warm_start: the file's values are the incumbent; the margin check is on with it by
+    default ('auto'), off without it; the solver keywords carry the incumbent, not x0."""
+    from ca_tuner.scoring.margins import MarginLimits
+
+    path = _warm_file(tmp_path, kp=13.07, kd=0.1515, ka=3.86)
+    s = check_settings(_defaults(warm_start=path, trust_region=0.2))
+    assert s['incumbent'] == [13.07, 0.1515, 3.86]
+    assert s['warm_start_params']['kp'] == 13.07
+    assert s['margin_limits'] == MarginLimits()
+    kw = solver_kwargs(s, [[5.0, 0.1, 12.0]])
+    assert 'x0' not in kw
+    assert (kw['incumbent'], kw['trust_radius'], kw['trust_widen']) == (
+        [13.07, 0.1515, 3.86], 0.2, 1.5)
+    assert check_settings(_defaults())['margin_limits'] is None  # cold: auto is off
+    assert check_settings(_defaults(warm_start=path, margin_check='off'))['margin_limits'] is None
+    on = check_settings(_defaults(margin_check='on', min_gain_margin_db=4.0))['margin_limits']
+    assert on == MarginLimits(min_gain_margin_db=4.0)
+
+
+def test_warm_start_errors_name_the_file_and_value(tmp_path: Any) -> None:
+    missing = str(tmp_path / 'none.yaml')
+    outside = _warm_file(tmp_path, kp=80.0)
+    cases = [
+        ({'warm_start': missing}, f"warm_start: cannot read parameter file '{missing}'"),
+        ({'warm_start': outside}, f"warm-start file '{outside}': kp = 80.0 lies outside the "
+                                  'search space bounds [0.5, 50.0] 1/m'),
+        ({'trust_widen': 0.5}, 'trust_widen = 0.5 must be at least 1'),
+        ({'margin_check': 'maybe'}, "margin_check 'maybe' is not one of"),
+        ({'margin_check': 'on', 'min_gain_margin_db': -1.0},
+         'MarginLimits.min_gain_margin_db=-1.0 must be'),
+    ]
+    for change, match in cases:
+        with pytest.raises(TunerError) as err:
+            check_settings(_defaults(**change))
+        assert match in str(err.value), (change, str(err.value))
+    partial = tmp_path / 'partial.yaml'
+    partial.write_text('/**:\n  ros__parameters:\n    kp: 3.0\n    ka: 9.0\n')
+    with pytest.raises(TunerError, match=f"warm-start file '{partial}' has no value for the "
+                                         "tuned variable 'kd'"):
+        check_settings(_defaults(warm_start=str(partial)))
+
+
+def test_online_checks_refuse_a_failing_incumbent_and_warn_on_other_params(tmp_path: Any
+                                                                          ) -> None:
+    """Before any episode: an incumbent that fails the margins is an error (exit 2), unless the
+    check is off; a file whose other parameters differ from the controller's is a warning."""
+    from ca_tuner.tuning.warm_start import online_checks
+    from it2flc_controller import ControllerConfig
+
+    base = ControllerConfig().to_params()
+    # kp 5, kd 0.1, ka 12 (the former IT2 defaults): worst-corner gain margin 4.43 dB
+    failing = check_settings(_defaults(warm_start=_warm_file(tmp_path, tau_d=0.004, kp=5.0,
+                                                             kd=0.1, ka=12.0)))
+    checks = online_checks(failing, base)
+    assert checks.precheck is not None and checks.error is not None
+    assert 'fails the margin check (margins: gain margin 4.43 dB < 6 dB' in checks.error
+    assert checks.warnings == [f"warm start {failing['warm_start']!r}: the controller runs other "
+                               "values than the file for ['tau_d'] (the file is read only for "
+                               "['kp', 'kd', 'ka'])"]
+    off = online_checks(check_settings(_defaults(warm_start=failing['warm_start'],
+                                                 margin_check='off')), base)
+    assert off.precheck is None and off.error is None
+    passing = check_settings(_defaults(warm_start=_warm_file(tmp_path, kp=13.07, kd=0.1515,
+                                                             ka=3.86)))
+    ok = online_checks(passing, base)
+    assert ok.error is None and ok.warnings == [] and ok.precheck is not None
+    cold = online_checks(check_settings(_defaults()), base)
+    assert cold == (None, None, [])

@@ -157,3 +157,86 @@ def test_tuning_from_default_gains_improves_cost(tmp_path: Path) -> None:
     assert d['start']['x']['k_pf'] == 0.0
     assert d['improvement_factor'] >= 1.4
     assert d['best']['cost'] * d['improvement_factor'] == pytest.approx(d['start']['cost'])
+
+
+@pytest.fixture(scope='module')
+def warm_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The controller.yaml of a tiny cold run (the file a warm start reads)."""
+    out = tmp_path_factory.mktemp('cold') / 'run'
+    assert main(['--out', str(out), *TINY, '--no-plots', '--seed', '2']) == 0
+    return out / 'controller.yaml'
+
+
+@pytest.mark.parametrize('method', ['ca', 'de', 'random', 'cmaes', 'bo'])
+def test_warm_start_resumes_to_the_uninterrupted_result(tmp_path: Path, warm_file: Path,
+                                                        method: str) -> None:
+    """--warm-start: the start is the file's gains, the run never loses to it, and a run
+    stopped after 2 generations and resumed ends bit for bit at the uninterrupted result."""
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    args = [*TINY, '--no-plots', '--seed', '5', '--method', method, '--warm-start',
+            str(warm_file), '--trust-region', '0.2']
+    assert main(['--out', str(a), *args]) == 0
+    assert main(['--out', str(b), *args, '--stop-after', '2']) == 0
+    assert 'trust_region' in json.loads((b / 'checkpoint.json').read_text())['ca']
+    assert main(['--out', str(b), '--resume', '--no-plots', '--no-progress']) == 0
+    da, db = _json(a), _json(b)
+    assert da['best'] == db['best']
+    assert [g['best_cost'] for g in da['generations']] == \
+        [g['best_cost'] for g in db['generations']]
+    params = load_params_yaml(warm_file)
+    assert da['start']['x'] == {'Kp': params['kp'], 'Kd': params['kd'], 'Ka': params['ka']}
+    assert da['warm_start']['incumbent'] == da['start']['x']
+    assert da['best']['cost'] <= da['start']['cost']
+    assert da['generations'][0]['best_cost'] <= da['start']['cost']
+    region = da['warm_start']['trust_region']  # it ends on the best, widened per improvement
+    assert region['incumbent'] == list(da['best']['x'].values())
+    assert region['radius'] == pytest.approx(0.2 * 1.5 ** region['n_improved'], rel=1e-12)
+    assert (region['n_improved'] > 0) == (da['best']['cost'] < da['start']['cost'])
+
+
+def test_warm_start_file_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                       ) -> None:
+    """A warm-start file that does not exist, lacks a tuned variable or holds a value outside
+    the bounds: exit 2 and one line naming the file and the value."""
+    missing = tmp_path / 'none.yaml'
+    partial = tmp_path / 'partial.yaml'
+    partial.write_text('/**:\n  ros__parameters:\n    kp: 3.0\n    ka: 9.0\n')
+    outside = tmp_path / 'outside.yaml'
+    outside.write_text('/**:\n  ros__parameters:\n    kp: 80.0\n    kd: 0.1\n    ka: 9.0\n')
+    cases = [
+        (['--warm-start', str(missing)], f"--warm-start: cannot read parameter file '{missing}'"),
+        (['--warm-start', str(partial)], f"warm-start file '{partial}' has no value for the "
+                                         "tuned variable 'Kd'"),
+        (['--warm-start', str(outside)], f"warm-start file '{outside}': Kp = 80.0 lies outside "
+                                         'the search space bounds [0.5, 50.0] 1/m'),
+        (['--trust-region', '0.5'], '--trust-region and --trust-widen need --warm-start'),
+        (['--warm-start', str(outside), '--bounds', 'Kp=1:100', '--trust-region', '0'],
+         'trust region radius must be in'),
+    ]
+    for argv, match in cases:
+        assert main(['--out', str(tmp_path / 'x'), *TINY, '--no-plots', *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert match in err and 'Traceback' not in err, (argv, err)
+        assert len(err.strip().splitlines()) == 1
+
+
+def test_margins_option_gives_gains_that_pass_the_margins(tmp_path: Path) -> None:
+    """--margins: the best of a run from a fragile start (kp 5, kd 0.1, ka 12, the former IT2
+    defaults: worst-corner gain margin 4.4 dB) passes the margin limits; without it the same
+    run's best does not."""
+    from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
+
+    def violation(out: Path) -> float:
+        cfg = ControllerConfig.from_params(load_params_yaml(out / 'controller.yaml'))
+        named = margins_at_plants(cfg)
+        return MarginLimits().violation(named[0][1], [m for _, m in named[1:]])
+
+    start = tmp_path / 'fragile.yaml'
+    start.write_text('controller:\n  ros__parameters:\n    kp: 5.0\n    kd: 0.1\n    ka: 12.0\n')
+    args = ['--population', '8', '--iterations', '4', '--t-end', '0.6', '--no-plots',
+            '--no-progress', '--seed', '1', '--base-params', str(start)]
+    assert main(['--out', str(tmp_path / 'plain'), *args]) == 0
+    assert main(['--out', str(tmp_path / 'm'), *args, '--margins']) == 0
+    assert violation(tmp_path / 'plain') > 0.0
+    assert violation(tmp_path / 'm') == 0.0
+    assert _json(tmp_path / 'm')['settings']['margins'] is True
