@@ -66,12 +66,9 @@ Examples
 >>> res.nfev, res.fun < 1e-6
 (1020, True)
 
-This module is longer than 400 lines: one class (the solver's steps, its argument checks and
-its checkpoint round trip) plus the 70-line description of steps A-I above; the belief space,
-checkpoint encoding and baselines are already in their own modules.
-
-Length: about 480 lines, 75 of them the steps A-I above; the solver is one class whose steps share
-its state (population, belief space, generator), so it is not split.
+The ask/tell bookkeeping (pending batch, cost cleaning, stop, result) is the one of every
+method, :class:`~ca_tuner.optim.asktell.AskTell`; the belief space and the checkpoint encoding
+are in their own modules.
 """
 
 from __future__ import annotations
@@ -84,6 +81,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.asktell import AskTell
 from ca_tuner.optim.belief import BeliefSpace
 from ca_tuner.optim.checkpoint import STATE_VERSION, dec, enc, rng_from_state, rng_state
 from ca_tuner.optim.common import (
@@ -91,8 +89,6 @@ from ca_tuner.optim.common import (
     FunBatch,
     check_float,
     check_int,
-    clean_costs,
-    make_result,
     run_solver,
     to_rng,
 )
@@ -106,7 +102,7 @@ _MIN_WIDTH_FRACTION = 1e-12
 
 
 # ------------------------------------------------------------------------------ solver
-class CulturalAlgorithm:
+class CulturalAlgorithm(AskTell):
     """Cultural algorithm solver, one generation per ``ask``/``tell`` pair.
 
     Parameters
@@ -159,10 +155,7 @@ class CulturalAlgorithm:
         rng: np.random.Generator | int | None = None,
         x0: ArrayLike | None = None,
     ) -> None:
-        if not isinstance(space, SearchSpace):
-            msg = f'space must be a SearchSpace, got {space!r}'
-            raise TunerError(msg)
-        self._space = space
+        self._init_asktell(space)
         self._p = check_int('population', population, 2)
         self._iterations = check_int('iterations', iterations, 0)
         self._alpha = check_float('alpha', alpha, 0.0, math.inf, lo_open=True)
@@ -187,55 +180,26 @@ class CulturalAlgorithm:
         self._rng = to_rng(rng)
 
         n = space.n
-        ib = space.internal_bounds
-        self._lo = ib[:, 0].copy()
-        self._hi = ib[:, 1].copy()
         self._min_width = _MIN_WIDTH_FRACTION * (self._hi - self._lo)
         self._n_accept = math.ceil(self._acceptance * self._p - 1e-9)
 
         # Step A: initial population, uniform in the (internal) box.
         pop = self._lo + (self._hi - self._lo) * self._rng.random((self._p, n))
         if x0 is not None:
-            guess = np.atleast_2d(space.check(x0))
-            if guess.shape[0] > self._p:
-                msg = f'x0 has {guess.shape[0]} rows, more than population={self._p}'
-                raise TunerError(msg)
-            if not space.contains(guess):
-                msg = f'x0 must lie inside the bounds {space.bounds.tolist()!r}, got {x0!r}'
-                raise TunerError(msg)
+            guess = self._check_x0(x0, self._p, f'population={self._p}')
             pop[: guess.shape[0]] = space.to_internal(guess)
         self._pop: NDArray[np.float64] = pop
         self._cost: NDArray[np.float64] = np.full(self._p, math.inf)
-        self._pending: NDArray[np.float64] | None = None
         self._initialized = False
         self._nit = 0
-        self._nfev = 0
-        self._n_nonfinite = 0
-        self._history: list[float] = []
-        self._stop_message: str | None = None
         # Step C: belief space from the problem domain.
         self._belief = BeliefSpace(self._lo, self._hi)
 
     # ---------------------------------------------------------------------- properties
     @property
-    def space(self) -> SearchSpace:
-        """The search space."""
-        return self._space
-
-    @property
     def nit(self) -> int:
         """Generations completed (0 after the initial population)."""
         return self._nit
-
-    @property
-    def nfev(self) -> int:
-        """Evaluations told so far."""
-        return self._nfev
-
-    @property
-    def done(self) -> bool:
-        """Whether the run has ended (budget, target or :meth:`stop`)."""
-        return self._end_message() is not None
 
     @property
     def belief(self) -> dict[str, NDArray[np.float64] | float]:
@@ -257,81 +221,25 @@ class CulturalAlgorithm:
             return f'maximum number of iterations ({self._iterations}) reached'
         return None
 
-    # ------------------------------------------------------------------------ ask/tell
-    def ask(self) -> NDArray[np.float64]:
-        """Return the batch of candidates to evaluate, shape (k, n), external units.
+    # --------------------------------------------------------- AskTell hooks (asktell.py)
+    def _new_batch(self) -> NDArray[np.float64]:
+        """The initial population first (steps A-B), then one offspring per parent."""
+        return self._pop.copy() if not self._initialized else self._variation()
 
-        Raises
-        ------
-        TunerError
-            The run has ended.
-        """
-        message = self._end_message()
-        if message is not None:
-            msg = f'ask() after the run ended: {message!r}'
-            raise TunerError(msg)
-        if self._pending is None:
-            self._pending = self._pop.copy() if not self._initialized else self._variation()
-        return self._space.from_internal(self._pending)
-
-    def tell(self, x: ArrayLike, costs: ArrayLike) -> None:
-        """Take the costs of the batch returned by the last :meth:`ask`.
-
-        Parameters
-        ----------
-        x : array_like, shape (k, n)
-            Exactly the batch returned by :meth:`ask`.
-        costs : array_like, shape (k,)
-            Costs (lower is better); non-finite values count as :data:`PENALTY_COST`.
-
-        Raises
-        ------
-        TunerError
-            No pending ask, a different batch, or wrong cost shape.
-        """
-        if self._pending is None:
-            msg = 'tell() without a pending ask(); call ask() first'
-            raise TunerError(msg)
-        asked = self._space.from_internal(self._pending)
-        arr = np.asarray(x, dtype=float)
-        if arr.shape != asked.shape or not np.array_equal(arr, asked):
-            msg = f'tell() got a batch of shape {arr.shape!r} that is not the one asked'
-            raise TunerError(msg)
-        clean, n_bad = clean_costs(costs, arr.shape[0])
-        self._n_nonfinite += n_bad
-        self._nfev += arr.shape[0]
-        cand = self._pending
-        self._pending = None
+    def _take(self, z: NDArray[np.float64], clean: NDArray[np.float64]) -> None:
+        """Steps E-I: selection (after the initial population) and the belief update."""
+        self._nfev += z.shape[0]
         if not self._initialized:
-            self._pop, self._cost = cand, clean
+            self._pop, self._cost = z, clean
             self._initialized = True
         else:
-            self._select(np.concatenate([self._pop, cand]), np.concatenate([self._cost, clean]))
+            self._select(np.concatenate([self._pop, z]), np.concatenate([self._cost, clean]))
             self._nit += 1
         self._update_belief()
         self._history.append(self._belief.s_f)
 
-    def stop(self, message: str = 'stopped by request') -> None:
-        """End the run; later :meth:`ask` calls raise, :meth:`result` reports ``message``."""
-        self._stop_message = str(message)
-        self._pending = None
-
-    def result(self) -> TuneResult:
-        """The best-so-far result (``message='running'`` while the run continues).
-
-        Raises
-        ------
-        TunerError
-            Nothing has been evaluated yet.
-        """
-        if not self._initialized:
-            msg = 'result() before the initial population was evaluated'
-            raise TunerError(msg)
-        message = self._end_message() or 'running'
-        if self._n_nonfinite and message != 'running':
-            message += f'; {self._n_nonfinite} non-finite cost(s) replaced by PENALTY_COST'
-        return make_result(self._space, self._space.from_internal(self._belief.s_x),
-                           self._belief.s_f, self._nit, self._nfev, message, self._history)
+    def _best(self) -> tuple[NDArray[np.float64], float] | None:
+        return (self._belief.s_x, self._belief.s_f) if self._initialized else None
 
     # -------------------------------------------------------------------- the operators
     def _variation(self) -> NDArray[np.float64]:

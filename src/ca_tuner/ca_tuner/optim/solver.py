@@ -33,10 +33,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
+from ca_tuner.optim.asktell import AskTell
 from ca_tuner.optim.checkpoint import STATE_VERSION, rng_from_state, rng_state
-from ca_tuner.optim.common import check_float, check_int, clean_costs, make_result, to_rng
+from ca_tuner.optim.common import check_float, check_int, to_rng
 from ca_tuner.optim.space import SearchSpace
-from ca_tuner.records import TuneResult
 
 __all__ = ['BatchSolver', 'package_versions']
 
@@ -54,7 +54,7 @@ def package_versions(*names: str) -> dict[str, str | None]:
     return out
 
 
-class BatchSolver:
+class BatchSolver(AskTell):
     """Base of the ask/tell solvers beside the CA: one batch per ``ask``/``tell`` pair.
 
     Parameters
@@ -94,10 +94,7 @@ class BatchSolver:
     def __init__(self, space: SearchSpace, *, population: int = 20, iterations: int = 50,
                  target: float | None = None, rng: np.random.Generator | int | None = None,
                  x0: ArrayLike | None = None) -> None:
-        if not isinstance(space, SearchSpace):
-            msg = f'space must be a SearchSpace, got {space!r}'
-            raise TunerError(msg)
-        self._space = space
+        self._init_asktell(space)
         self._p = check_int('population', population, self.min_population)
         self._iterations = check_int('iterations', iterations, 0)
         self._target = None if target is None else check_float(
@@ -105,31 +102,17 @@ class BatchSolver:
         gen = to_rng(rng)
         self._rng_state0 = rng_state(gen)
         self._gen = gen
-        ib = space.internal_bounds
-        self._lo = ib[:, 0].copy()
-        self._hi = ib[:, 1].copy()
         self._x0_ext: NDArray[np.float64] | None = None
         self._x0: NDArray[np.float64] | None = None
         if x0 is not None:
-            guess = np.atleast_2d(space.check(x0))
             limit = self._x0_limit()
-            if guess.shape[0] > limit:
-                msg = (f'x0 has {guess.shape[0]} rows, more than the {limit} that method '
-                       f'{self.method!r} takes (population={self._p})')
-                raise TunerError(msg)
-            if not space.contains(guess):
-                msg = f'x0 must lie inside the bounds {space.bounds.tolist()!r}, got {x0!r}'
-                raise TunerError(msg)
+            guess = self._check_x0(x0, limit, f'the {limit} that method {self.method!r} takes '
+                                              f'(population={self._p})')
             self._x0_ext = guess
             self._x0 = np.clip(space.to_internal(guess), self._lo, self._hi)
         self._told: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
-        self._pending: NDArray[np.float64] | None = None
-        self._nfev = 0
-        self._n_nonfinite = 0
-        self._history: list[float] = []
         self._best_z: NDArray[np.float64] = np.full(space.n, math.nan)
         self._best_f = math.inf
-        self._stop_message: str | None = None
         self._setup()
 
     # -------------------------------------------------------------------- method hooks
@@ -159,30 +142,16 @@ class BatchSolver:
 
     # ---------------------------------------------------------------------- properties
     @property
-    def space(self) -> SearchSpace:
-        """The search space."""
-        return self._space
-
-    @property
     def nit(self) -> int:
         """Batches told after the first one (0 after the first batch)."""
         return max(0, len(self._told) - 1)
-
-    @property
-    def nfev(self) -> int:
-        """Evaluations told so far."""
-        return self._nfev
 
     @property
     def max_batches(self) -> int:
         """Batches of the full budget (``iterations + 1`` unless the method rounds it)."""
         return self._iterations + 1
 
-    @property
-    def done(self) -> bool:
-        """Whether the run has ended (budget, method's own criterion, target or stop)."""
-        return self._end_message() is not None
-
+    # --------------------------------------------------------- AskTell hooks (asktell.py)
     def _end_message(self) -> str | None:
         if self._stop_message is not None:
             return self._stop_message
@@ -192,24 +161,7 @@ class BatchSolver:
             return f'target cost {self._target!r} reached'
         return self._finished()
 
-    # ------------------------------------------------------------------------ ask/tell
-    def ask(self) -> NDArray[np.float64]:
-        """Return the batch of candidates to evaluate, shape (k, n), external units.
-
-        Raises
-        ------
-        TunerError
-            The run has ended.
-        """
-        message = self._end_message()
-        if message is not None:
-            msg = f'ask() after the run ended: {message!r}'
-            raise TunerError(msg)
-        if self._pending is None:
-            self._pending = self._next_batch()
-        return self._space.from_internal(self._pending)
-
-    def _next_batch(self) -> NDArray[np.float64]:
+    def _new_batch(self) -> NDArray[np.float64]:
         z = np.asarray(self._propose(), dtype=float)
         if z.ndim != 2 or z.shape[1] != self._space.n or z.shape[0] < 1:
             msg = f'method {self.method!r} proposed a batch of shape {z.shape!r}'
@@ -217,36 +169,7 @@ class BatchSolver:
         clipped: NDArray[np.float64] = np.clip(z, self._lo, self._hi)
         return clipped
 
-    def tell(self, x: ArrayLike, costs: ArrayLike) -> None:
-        """Take the costs of the batch returned by the last :meth:`ask`.
-
-        Parameters
-        ----------
-        x : array_like, shape (k, n)
-            Exactly the batch returned by :meth:`ask`.
-        costs : array_like, shape (k,)
-            Costs (lower is better); non-finite values count as ``PENALTY_COST``.
-
-        Raises
-        ------
-        TunerError
-            No pending ask, a different batch, or wrong cost shape.
-        """
-        if self._pending is None:
-            msg = 'tell() without a pending ask(); call ask() first'
-            raise TunerError(msg)
-        asked = self._space.from_internal(self._pending)
-        arr = np.asarray(x, dtype=float)
-        if arr.shape != asked.shape or not np.array_equal(arr, asked):
-            msg = f'tell() got a batch of shape {arr.shape!r} that is not the one asked'
-            raise TunerError(msg)
-        clean, n_bad = clean_costs(costs, arr.shape[0])
-        z = self._pending
-        self._pending = None
-        self._n_nonfinite += n_bad
-        self._record(z, clean)
-
-    def _record(self, z: NDArray[np.float64], clean: NDArray[np.float64]) -> None:
+    def _take(self, z: NDArray[np.float64], clean: NDArray[np.float64]) -> None:
         self._observe(z, clean)
         self._told.append((z, clean))
         self._nfev += z.shape[0]
@@ -255,27 +178,8 @@ class BatchSolver:
             self._best_z, self._best_f = z[i].copy(), float(clean[i])
         self._history.append(self._best_f)
 
-    def stop(self, message: str = 'stopped by request') -> None:
-        """End the run; later :meth:`ask` calls raise, :meth:`result` reports ``message``."""
-        self._stop_message = str(message)
-        self._pending = None
-
-    def result(self) -> TuneResult:
-        """The best-so-far result (``message='running'`` while the run continues).
-
-        Raises
-        ------
-        TunerError
-            Nothing has been evaluated yet.
-        """
-        if not self._told:
-            msg = 'result() before the first batch was evaluated'
-            raise TunerError(msg)
-        message = self._end_message() or 'running'
-        if self._n_nonfinite and message != 'running':
-            message += f'; {self._n_nonfinite} non-finite cost(s) replaced by PENALTY_COST'
-        return make_result(self._space, self._space.from_internal(self._best_z), self._best_f,
-                           self.nit, self._nfev, message, self._history)
+    def _best(self) -> tuple[NDArray[np.float64], float] | None:
+        return (self._best_z, self._best_f) if self._told else None
 
     # ---------------------------------------------------------------------- checkpoint
     def state_dict(self) -> dict[str, Any]:
@@ -335,7 +239,7 @@ class BatchSolver:
             if costs.shape != (z.shape[0],):
                 msg = f'malformed checkpoint: batch {g} has {costs.shape!r} costs'
                 raise TunerError(msg)
-            solver._record(z, costs)
+            solver._take(z, costs)
         if pending_z is not None:
             solver._replay_check(len(told), pending_z)
             solver._pending = pending_z
@@ -348,7 +252,7 @@ class BatchSolver:
             msg = (f'checkpoint does not replay: method {self.method!r} ended before batch {g} '
                    f'({self._end_message()!r})')
             raise TunerError(msg)
-        z = self._next_batch()
+        z = self._new_batch()
         if z.shape != stored.shape or not np.array_equal(z, stored):
             versions = package_versions(*self.packages)
             msg = (f'checkpoint does not replay: batch {g} of method {self.method!r} differs '

@@ -231,7 +231,7 @@ def test_ca_ask_tell_misuse() -> None:
     solver = CulturalAlgorithm(space, rng=0, iterations=1)
     with pytest.raises(TunerError, match='without a pending ask'):
         solver.tell(np.zeros((20, 2)), np.zeros(20))
-    with pytest.raises(TunerError, match='before the initial population'):
+    with pytest.raises(TunerError, match='before the first batch was evaluated'):
         solver.result()
     x = solver.ask()
     np.testing.assert_array_equal(solver.ask(), x)  # ask is idempotent until tell
