@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import subprocess
 
 import pytest
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
+from ros_harness import executable  # test/ is on sys.path (conftest.py)
 
 from it2flc_controller import Controller, ControllerConfig
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
@@ -83,6 +85,24 @@ class Harness:
         return [Parameter.from_parameter_msg(
             __import__('rcl_interfaces.msg', fromlist=['Parameter']).Parameter(name=n, value=v)
         ).value for n, v in zip(names, res.values)]
+
+
+@pytest.mark.parametrize(('arg', 'names'), [
+    ('kp:=abc', ("'kp'", "'abc'")),  # a string for a double
+    ('gains_locked:=7', ("'gains_locked'", "'7'")),  # an integer for a bool
+    ('kp:=-1.0', ('kp', '-1.0')),  # outside the descriptor's range
+    ('controller_type:=fuzzy', ('controller_type', "'fuzzy'")),  # refused by the core
+])
+def test_bad_parameter_at_start_one_error_line_exit_2(arg: str, names: tuple[str, ...]) -> None:
+    """A bad parameter at start is one line ``controller: error: ...`` on stderr naming the
+    parameter and its value, and exit code 2, without a traceback."""
+    res = subprocess.run([str(executable('it2flc_controller', 'controller')), '--ros-args',
+                          '-p', arg], capture_output=True, text=True, timeout=60)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2, res.stderr
+    assert len(lines) == 1 and lines[0].startswith('controller: error: '), res.stderr
+    assert all(name in lines[0] for name in names), lines[0]
+    assert 'Traceback' not in res.stderr + res.stdout
 
 
 def test_safe_zero_volt_cases(spawn, probe) -> None:

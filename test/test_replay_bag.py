@@ -265,6 +265,45 @@ def test_replay_plan_of_written_bag(tmp_path: Path) -> None:
     assert duration == END_NS
 
 
+def test_replay_read_plan_serializes_every_item(tmp_path: Path) -> None:
+    """The command line's plan holds every item of the bag's plan (commands included), each
+    the CDR of its recorded message, with the pass's duration and the bag's namespace."""
+    from ca_tuner.bags.io import TOPIC_TYPES
+    from ca_tuner.cli.replay_bag import build_parser, read_plan
+
+    bag = write_commanded(tmp_path / 'run', end_ns=20 * MS)
+    plan, duration_ns, namespace = read_plan(build_parser().parse_args(
+        [str(bag), '--topics', 'both', '--start-offset', '0.01']))
+    items, duration = replay_plan(read_messages(bag, typestore=STORE), 'both',
+                                  start_offset_s=0.01, commands=True)
+    assert (duration_ns, namespace) == (duration, '') and duration == 90 * MS  # to 100 ms
+    assert [(due, topic) for due, topic, _ in plan] == [(i.due_ns, i.topic) for i in items]
+    assert {topic for _, topic, _ in plan} == {'setpoint', 'state', 'valve_command'}
+    for (_, topic, data), item in zip(plan, items):
+        assert STORE.deserialize_cdr(data, TOPIC_TYPES[topic]) == item.msg
+
+
+@pytest.mark.parametrize(('argv', 'says'), [
+    (['--topics', 'state', '--start-offset', '0.2'],
+     'nothing to replay after the offset of 0.2 s'),
+    (['--loop', '--start-offset', '0.3'],
+     '--loop needs a record longer than 0 s after the offset of 0.3 s'),
+])
+def test_replay_read_plan_refuses_an_empty_replay(tmp_path: Path, argv: list[str], says: str
+                                                  ) -> None:
+    """Only commands left after the offset, or a looped pass of 0 s: a TunerError naming the
+    offset."""
+    from ca_tuner.cli.replay_bag import build_parser, read_plan
+
+    with BagWriter(tmp_path / 'run', typestore=STORE) as bag:  # states end before a command
+        bag.write('setpoint', _setpoint(0, 0.0), 0)
+        bag.write('state', _state(100 * MS, 0.0), 100 * MS)
+        bag.write('valve_command', _command(300 * MS, 1.0), 300 * MS)
+    with pytest.raises(TunerError) as err:
+        read_plan(build_parser().parse_args([str(tmp_path / 'run'), *argv]))
+    assert str(err.value) == says
+
+
 # ------------------------------------------------------------------------------ CLI
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([str(executable('ca_tuner', 'replay_bag')), *args],

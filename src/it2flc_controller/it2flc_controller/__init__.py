@@ -7,6 +7,7 @@ Layers (each imports only those above it; none but :mod:`.node` imports ``rclpy`
 * :mod:`.fuzzy`: the IT2 fuzzy system (sets, Table 2 rules, type reduction, fast path);
 * :mod:`.control`: controller config, the scalar and the batched controller, the numba engine;
 * :mod:`.supervisor`: the node's policy (setpoint schedule, state checks, safe reasons);
+* :mod:`.interface`: the node's parameters, diagnostics values and log lines;
 * :mod:`.node`: the ROS 2 shell, :mod:`.entry`: console entry point.
 
 The main names are re-exported here and imported on first use (:mod:`pneu_util.lazy`): the

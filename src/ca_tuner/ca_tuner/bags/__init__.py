@@ -25,7 +25,7 @@ if TYPE_CHECKING:
         read_messages,
         read_trace,
     )
-    from ca_tuner.bags.replay import ReplayClock, replay_plan, replay_schedule
+    from ca_tuner.bags.replay import ReplayClock, ReplayCursor, replay_plan, replay_schedule
     from ca_tuner.bags.score import (
         BagScore,
         find_step_time,
@@ -40,6 +40,7 @@ _EXPORTS = {
     'BagWriter': 'ca_tuner.bags.io',
     'INCOMPLETE_SUFFIX': 'ca_tuner.bags.io',
     'ReplayClock': 'ca_tuner.bags.replay',
+    'ReplayCursor': 'ca_tuner.bags.replay',
     'STORAGES': 'ca_tuner.bags.io',
     'TOPIC_TYPES': 'ca_tuner.bags.io',
     'find_step_time': 'ca_tuner.bags.score',
@@ -55,9 +56,9 @@ _EXPORTS = {
     'score_trace': 'ca_tuner.bags.score',
 }
 
-__all__ = ['BagMessages', 'BagScore', 'BagWriter', 'INCOMPLETE_SUFFIX', 'ReplayClock', 'STORAGES',
-           'TOPIC_TYPES', 'find_step_time', 'format_table', 'iter_bags', 'messages_to_trace',
-           'pneu_typestore', 'read_messages', 'read_trace', 'replay_plan', 'replay_schedule',
-           'score_bag_path', 'score_trace']
+__all__ = ['BagMessages', 'BagScore', 'BagWriter', 'INCOMPLETE_SUFFIX', 'ReplayClock',
+           'ReplayCursor', 'STORAGES', 'TOPIC_TYPES', 'find_step_time', 'format_table',
+           'iter_bags', 'messages_to_trace', 'pneu_typestore', 'read_messages', 'read_trace',
+           'replay_plan', 'replay_schedule', 'score_bag_path', 'score_trace']
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -5,6 +5,9 @@ each message when the :class:`ReplayClock` reaches its :attr:`PlanItem.due_ns` (
 Replay time 0 is the log time ``origin + start_offset``; at a constant rate, a message logged
 at ``t`` is due at ``(t - origin - offset) / rate`` of wall time (:func:`replay_schedule`).
 
+:class:`ReplayCursor` is where a replay of such a plan stands (the next message, the passes, the
+counts), :func:`rate_reason` the check of the node's ``rate`` parameter.
+
 Recorded valve commands (:data:`COMMAND_TOPIC`) drive whatever valve listens on the replay's
 namespace, a live ``plant_sim`` or a real driver: they are replayed only when asked
 (``publish_commands``), never as part of a ``topics`` choice (:func:`replayed_items`).
@@ -14,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, NamedTuple, TypeVar
+from typing import Any, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -22,6 +25,7 @@ from ca_tuner.bags.io import BagMessages
 from ca_tuner.errors import BagError, TunerError
 
 T = TypeVar('T', bound=tuple[Any, ...])
+M = TypeVar('M')
 
 #: ``--topics`` choices -> relative topic names replayed, in tie-breaking order
 TOPIC_CHOICES: dict[str, tuple[str, ...]] = {
@@ -197,6 +201,105 @@ class ReplayClock:
         self.rate = rate
 
 
+def rate_reason(value: Any) -> str | None:
+    """Why ``value`` cannot be the replay's ``rate`` parameter (not a number, or not a finite
+    factor > 0); None if it can.
+
+    >>> rate_reason(2), rate_reason(True)
+    (None, 'rate must be a number, got True')
+    """
+    try:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            msg = f'rate must be a number, got {value!r}'
+            raise TunerError(msg)
+        check_rate(value)
+    except TunerError as err:
+        return str(err)
+    return None
+
+
+class ReplayCursor(Generic[M]):
+    """Where a replay of ``plan`` stands: the next message, the passes done, the counts.
+
+    The caller asks :meth:`wait_ns` how long until the next message is due, and takes it with
+    :meth:`take` once due. The clock starts with :meth:`start`; a looped replay starts its next
+    pass ``duration_ns`` [ns, record time] after the previous one.
+
+    Parameters
+    ----------
+    plan : sequence of (int, str, message)
+        Record time [ns], relative topic and message, in publishing order (not empty).
+    duration_ns : int
+        Record time of one pass [ns].
+    loop : bool
+        Replay until stopped.
+
+    Examples
+    --------
+    >>> cur = ReplayCursor([(0, 'setpoint', 'a'), (100, 'state', 'b')], 100)
+    >>> cur.start(2.0, wall_ns=1_000)
+    >>> cur.wait_ns(1_000), cur.take(), cur.wait_ns(1_010), cur.take()
+    (0, ('setpoint', 'a'), 40, ('state', 'b'))
+    >>> cur.wait_ns(1_100), cur.passes, cur.published
+    (None, 1, {'setpoint': 1, 'state': 1})
+    """
+
+    def __init__(self, plan: Sequence[tuple[int, str, M]], duration_ns: int, *,
+                 loop: bool = False) -> None:
+        if not plan:
+            msg = 'a replay needs at least one message, got an empty plan'
+            raise TunerError(msg)
+        self.plan = list(plan)
+        self.duration_ns = int(duration_ns)
+        self.loop = bool(loop)
+        #: messages published per topic, in the order of the topics' first messages
+        self.published = {topic: 0 for topic in dict.fromkeys(t for _, t, _ in self.plan)}
+        #: full passes over the plan
+        self.passes = 0
+        #: the replay's clock, None until :meth:`start`
+        self.clock: ReplayClock | None = None
+        self._k = 0
+        self._ended = False
+
+    def start(self, rate: float, wall_ns: int) -> None:
+        """Start the replay at wall time ``wall_ns`` [ns] at ``rate`` [-]."""
+        self.clock = ReplayClock(rate, wall_ns)
+
+    def set_rate(self, rate: float, wall_ns: int) -> None:
+        """Run at ``rate`` from wall time ``wall_ns`` [ns] on (nothing before :meth:`start`)."""
+        if self.clock is not None:
+            self.clock.set_rate(rate, wall_ns)
+
+    @property
+    def done(self) -> bool:
+        """Whether a replay without ``loop`` has finished its pass."""
+        return self.passes > 0 and not self.loop
+
+    def wait_ns(self, now_ns: int) -> int | None:
+        """Wall time [ns] from ``now_ns`` [ns] until the next message is due (<= 0: due now);
+        None once the pass of a replay without ``loop`` is over."""
+        if self.clock is None:
+            msg = 'the replay has not started: call start() first'
+            raise TunerError(msg)
+        if self._ended:
+            return None
+        if self._k == len(self.plan):
+            self.passes += 1
+            if not self.loop:
+                self._ended = True
+                return None
+            self._k = 0
+        due = self.plan[self._k][0]
+        return self.clock.wall_ns(self.passes * self.duration_ns + due) - now_ns
+
+    def take(self) -> tuple[str, M]:
+        """The next message ``(topic, message)``, counted as published."""
+        _, topic, msg = self.plan[self._k]
+        self._k += 1
+        self.published[topic] += 1
+        return topic, msg
+
+
 def replay_plan(
     bag: BagMessages, topics: str = 'setpoint', *, start_offset_s: float = 0.0,
     commands: bool = False
@@ -285,5 +388,5 @@ def replayed_items(items: Sequence[T], publish_commands: bool, *, where: str = '
     return list(items)
 
 
-__all__ = ['COMMAND_TOPIC', 'PlanItem', 'ReplayClock', 'Schedule', 'TOPIC_CHOICES', 'check_rate',
-           'replay_plan', 'replay_schedule', 'replayed_items']
+__all__ = ['COMMAND_TOPIC', 'PlanItem', 'ReplayClock', 'ReplayCursor', 'Schedule', 'TOPIC_CHOICES',
+           'check_rate', 'rate_reason', 'replay_plan', 'replay_schedule', 'replayed_items']

@@ -1,6 +1,7 @@
 """Safety and validity of one online episode, judged from its messages (no ``rclpy``).
 
-:class:`~ca_tuner.ros.episode_node.EpisodeRunner` feeds the monitors with the states and
+:class:`~ca_tuner.tuning.episode_driver.EpisodeDriver` (the ROS-free base of
+:class:`~ca_tuner.ros.episode_node.EpisodeRunner`) feeds the monitors with the states and
 controller states of an episode (the ``pneu_msgs`` objects, read duck-typed: ``position``,
 ``pressure_1``, ``pressure_2``, ``status``, ``sequence`` of a state; the stamps passed in as
 integer ns), and asks them whether to stop:

@@ -1,12 +1,12 @@
 """Online tuning core (no ``rclpy``): episodes scored from their bags, checkpoints, summary.
 
 The ``tuner`` node (:mod:`ca_tuner.ros.tuner_node`) is a thin ROS shell around
-:class:`OnlineTuning`. One generation of the cultural algorithm, or of another method
-(:func:`ca_tuner.optim.methods.optimize`, ask/tell), is one batch of episodes; the batch is spread
-over ``n_workers`` axes in threads, and each episode is run by a caller-supplied
-``evaluate(worker, generation, candidate, x, bag)`` that sets the gains, runs the episode,
-records it to ``bag`` and returns an :class:`EpisodeRecord` whose cost was computed **from the
-bag** (:func:`bag_cost`).
+:class:`OnlineTuning` (through :class:`~ca_tuner.tuning.tuner_run.TunerRun`). One generation of
+the cultural algorithm, or of another method (:func:`ca_tuner.optim.methods.optimize`,
+ask/tell), is one batch of episodes; the batch is spread over ``n_workers`` axes in threads,
+and each episode is run by a caller-supplied ``evaluate(worker, generation, candidate, x, bag)``
+that sets the gains, runs the episode, records it to ``bag`` and returns an
+:class:`EpisodeRecord` whose cost was computed **from the bag** (:func:`bag_cost`).
 
 Files in ``output_dir``:
 

@@ -1,0 +1,286 @@
+"""The ``tuner`` node's run over live axes, free of ROS: axes checked, episodes, best gains saved.
+
+:class:`TunerRun` is what the ``tuner`` node (:mod:`ca_tuner.ros.tuner_node`) does with its
+checked settings (:func:`~ca_tuner.tuning.settings.check_settings`) and one :class:`Axis` per
+namespace (the node's :class:`~ca_tuner.ros.episode_node.EpisodeRunner`):
+
+1. :meth:`TunerRun.check_axes`: wait for every axis; an axis whose controller has its gains
+   locked is a configuration error, found before any episode
+   (:func:`~ca_tuner.tuning.settings.gains_locked_reason`);
+2. :meth:`TunerRun.run`: the controllers' current parameters are the base of every candidate
+   (:func:`~ca_tuner.tuning.online.candidate_params`), the current values of the variables are
+   candidate 0 with ``include_current`` (if inside the bounds); the loop is
+   :class:`~ca_tuner.tuning.online.OnlineTuning`, one worker per axis. Per candidate: one
+   ``set_gains`` call (a refusal costs :func:`~ca_tuner.tuning.online.refused_cost`, no
+   episode); the start setpoint confirmed; the axis left to rest there with the candidate's
+   gains; the episode (a reset step on a sim with a reset service, else the profile after
+   :meth:`Axis.reset_axis`), recorded to its bag, read back and scored
+   (:func:`~ca_tuner.tuning.online.trace_cost`). An invalid episode (the monitors' verdict, or a
+   gap in the recorded states, :func:`~ca_tuner.tuning.episode_monitor.state_gap_reason`) is run
+   again, at most ``max_retries`` times (:func:`~ca_tuner.tuning.settings.retry_invalid`).
+   At the end the best gains are set on every controller, read back from the first and
+   written to ``controller.yaml``, and ``summary.json`` is written.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+from ca_tuner.bags.io import read_trace
+from ca_tuner.errors import TunerError
+from ca_tuner.jsonio import write_json_atomic
+from ca_tuner.tuning.episode_monitor import (
+    EpisodeResult,
+    Profile,
+    SafetyLimits,
+    state_gap_reason,
+    step_profile,
+)
+from ca_tuner.tuning.offline import write_params_yaml
+from ca_tuner.tuning.online import (
+    EpisodeRecord,
+    OnlineTuning,
+    candidate_params,
+    cost_weights,
+    refused_cost,
+    trace_cost,
+)
+from ca_tuner.tuning.settings import (
+    Invalid,
+    candidate_values,
+    gains_locked_reason,
+    plain_params,
+    retry_invalid,
+    safety_limits,
+    solver_kwargs,
+)
+from ca_tuner.tuning.warm_start import OnlineChecks, online_checks
+from it2flc_controller import ControllerConfig
+
+__all__ = ['Axis', 'TunerRun']
+
+
+class Axis(Protocol):
+    """What the tuner needs of one axis (:class:`~ca_tuner.ros.episode_node.EpisodeRunner`)."""
+
+    ns: str
+
+    def wait_for_axis(self, timeout_s: float = ...) -> None:
+        """Block until the axis answers; TunerError if it does not."""
+
+    def get_params(self, names: list[str], timeout_s: float = ...) -> dict[str, Any]:
+        """The controller's parameters ``names``."""
+        ...
+
+    def set_gains(self, values: Mapping[str, Any], timeout_s: float = ...) -> tuple[bool, str]:
+        """Set controller parameters at once: ``(successful, reason)``."""
+        ...
+
+    def has_reset(self) -> bool:
+        """Whether the axis offers the sim's reset service."""
+        ...
+
+    def confirm_setpoint(self, position: float, timeout_s: float = ...,
+                         repeat_s: float = ...) -> None:
+        """Publish a setpoint [m] until the controller reports it."""
+
+    def wait_for_rest(self, position_m: float, *, tol_m: float = ..., tol_m_s: float = ...,
+                      timeout_s: float = ...) -> bool:
+        """Wait for the axis to rest at ``position_m`` [m]; whether it did."""
+        ...
+
+    def reset_axis(self, settle_timeout_s: float = ...) -> str:
+        """Reset the plant, or wait for it to rest."""
+        ...
+
+    def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
+                       bag_path: Path | str, *, storage: str = ...,
+                       limits: SafetyLimits | None = ..., wall_timeout_s: float = ...
+                       ) -> EpisodeResult:
+        """A deterministic step episode after a plant reset, recorded to ``bag_path``."""
+        ...
+
+    def run_episode(self, profile: Profile, duration_s: float, bag_path: Path | str | None,
+                    *, storage: str = ..., step_size_m: float = ...,
+                    limits: SafetyLimits | None = ..., wall_timeout_s: float = ...,
+                    setpoint_timeout_s: float | None = ...,
+                    after_change_s: float | None = ...,
+                    confirm_timeout_s: float | None = ...) -> EpisodeResult:
+        """Drive a setpoint profile, recorded to ``bag_path``."""
+        ...
+
+
+class TunerRun:
+    """The online tuning of ``axes`` with checked ``settings`` (module docstring).
+
+    Parameters
+    ----------
+    settings : mapping
+        Checked settings (:func:`~ca_tuner.tuning.settings.check_settings`).
+    axes : sequence of Axis
+        One per namespace of the settings, in their order; the first one's parameters are the
+        base of the candidates.
+    log, warn : callable
+        Info and warning lines (the node's logger).
+    """
+
+    def __init__(self, settings: Mapping[str, Any], axes: Sequence[Axis], *,
+                 log: Callable[[str], Any], warn: Callable[[str], Any]) -> None:
+        self.s = dict(settings)
+        self.axes = list(axes)
+        self.log, self.warn = log, warn
+        self.weights = cost_weights(self.s['cost'], self.s['failure_cost'])
+        self.limits = safety_limits(self.s)
+        self.output_dir = Path(self.s['output_dir'])
+        self._base: dict[str, Any] = {}
+        self._checks: OnlineChecks | None = None
+        self._has_reset: list[bool] = []
+
+    def check_axes(self) -> str | None:
+        """Wait for every axis (``axis_timeout_s``); the error naming the axes whose gains are
+        locked, or the warm start's incumbent that fails the margin pre-check; None if neither
+        (then :meth:`run` may follow).
+
+        Raises
+        ------
+        TunerError
+            An axis did not come up.
+        """
+        for axis in self.axes:
+            axis.wait_for_axis(self.s['axis_timeout_s'])
+        locked = gains_locked_reason({axis.ns: axis.get_params(['gains_locked'])['gains_locked']
+                                      for axis in self.axes})
+        if locked is not None:
+            return locked
+        return self._check_start()
+
+    def _check_start(self) -> str | None:
+        """Read the base of every candidate (the first controller's parameters) and check the
+        warm start's incumbent (margin pre-check, :mod:`ca_tuner.tuning.warm_start`)."""
+        self._base = plain_params(self.axes[0].get_params(list(ControllerConfig().to_params())))
+        self._checks = online_checks(self.s, self._base)
+        for line in self._checks.warnings:
+            self.warn(line)
+        return self._checks.error
+
+    def run(self) -> dict[str, Any]:
+        """Tune, apply the best gains to every controller, write ``controller.yaml`` and
+        ``summary.json`` in the output folder; the summary.
+
+        Raises
+        ------
+        TunerError
+            An axis stopped answering, gave invalid episodes ``1 + max_retries`` times in a
+            row, or refused the best gains; a bag or the checkpoint could not be used; the
+            warm start's incumbent fails the margin pre-check (when :meth:`check_axes`, which
+            says so instead, was not called first).
+        """
+        s, out = self.s, self.output_dir
+        if self._checks is None:  # not checked by check_axes()
+            error = self._check_start()
+            if error is not None:
+                raise TunerError(error)
+        assert self._checks is not None
+        self._has_reset = [axis.has_reset() for axis in self.axes]
+        names = list(ControllerConfig().to_params())
+        space = s['space']
+        x0 = None
+        current = candidate_values(space.names, self._base)
+        if s['include_current'] and space.contains(current):
+            x0 = [current]
+        elif s['include_current']:
+            self.warn(f'current gains {current} lie outside the bounds '
+                      f'{space.bounds.tolist()}: not a candidate')
+        tuning = OnlineTuning(space, out, self._episode, len(self.axes), log=self.log,
+                              method=s['method'], ca_kwargs=solver_kwargs(s, x0),
+                              precheck=self._checks.precheck,
+                              refused=refused_cost(self.weights))
+        wall = time.monotonic()
+        n_before = len(tuning.records)
+        result = tuning.run()
+        wall = time.monotonic() - wall
+        best = candidate_params(result.x_dict, self._base)
+        for axis in self.axes:
+            ok, reason = axis.set_gains(best)
+            if not ok:
+                raise TunerError(f'{axis.ns}/controller refused the best gains {best}: {reason}')
+        config = ControllerConfig.from_params(plain_params(self.axes[0].get_params(names)))
+        write_params_yaml(out / 'controller.yaml', config,
+                          f'tuned online by ca_tuner tuner ({s["method"]}): cost '
+                          f'{result.fun!r} ({s["cost"]})\n'
+                          f'variables {dict(result.x_dict)}')
+        summary = tuning.summary(result)
+        n_run = len(tuning.records) - n_before
+        summary.update({
+            'method': s['method'], 'cost': s['cost'], 'weights': self.weights.to_dict(),
+            'applied': best,
+            'namespaces': s['namespaces'], 'controller_yaml': str(out / 'controller.yaml'),
+            'episodes_run': n_run, 'wall_s': wall,
+            'episodes_per_min': 60.0 * n_run / wall if wall > 0 else None,
+            'episode': {k: s[k] for k in ('start_m', 'step_m', 'hold_s', 'episode_s', 'storage')},
+        })
+        write_json_atomic(out / 'summary.json', summary)
+        self.log(f'best cost {result.fun:.6g} with {dict(result.x_dict)}, applied to '
+                 f'{len(self.axes)} controller(s); {n_run} episodes in {wall:.1f} s; wrote '
+                 f'{out}/controller.yaml, summary.json')
+        return summary
+
+    def _episode(self, worker: int, g: int, i: int, x: dict[str, float], bag: Path
+                 ) -> EpisodeRecord:
+        """Run candidate ``x`` on axis ``worker`` into ``bag``; score the bag."""
+        s, weights = self.s, self.weights
+        axis, t0 = self.axes[worker], time.monotonic()
+        ok, reason = axis.set_gains(candidate_params(x, self._base))
+        if not ok:
+            self.warn(f'gen {g} cand {i}: controller refused {x}: {reason}')
+            return EpisodeRecord(g, i, x, refused_cost(weights), False, True,
+                                 f'refused: {reason}', None, axis.ns, time.monotonic() - t0)
+
+        def rerun(why: str, attempt: int) -> None:
+            self.warn(f'gen {g} cand {i} on {axis.ns or "/"}: {why}; running it again '
+                      f'({attempt}/{s["max_retries"]})')
+            shutil.rmtree(bag, ignore_errors=True)
+
+        def attempt() -> EpisodeRecord | Invalid:
+            res = self._run_step(worker, bag)
+            if not res.valid:
+                return Invalid(res.message)
+            try:
+                trace = read_trace(bag)
+                why = state_gap_reason(trace.t_s, s['max_gap_s'])
+                if why is not None:
+                    return Invalid(why)
+                score = trace_cost(trace, weights, completed=res.completed,
+                                   end_stop_m=s['end_stop_m'])
+            except TunerError as err:  # e.g. aborted right at the step: nothing to score
+                return EpisodeRecord(g, i, x, refused_cost(weights), False, True,
+                                     f'{res.message}; unscorable bag: {err}', str(bag),
+                                     axis.ns, time.monotonic() - t0)
+            return EpisodeRecord.scored(g, i, x, score, completed=res.completed,
+                                        message=res.message, bag=bag, namespace=axis.ns,
+                                        wall_s=time.monotonic() - t0)
+        return retry_invalid(attempt, s['max_retries'], where=axis.ns or '/', on_retry=rerun)
+
+    def _run_step(self, worker: int, bag: Path) -> EpisodeResult:
+        """One step episode on axis ``worker`` into ``bag``, from rest at ``start_m``."""
+        s, axis = self.s, self.axes[worker]
+        axis.confirm_setpoint(s['start_m'])
+        # back to the start with the candidate's own gains, so that the reset below is a
+        # small jump and the controller's filters start nearly at rest
+        axis.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
+        if self._has_reset[worker]:
+            # deterministic: a reset-flagged start, setpoints scheduled on the state stamps,
+            # the bag cut to the episode's stamps (the same gains give the same bag)
+            return axis.run_reset_step(
+                s['start_m'], s['step_m'], s['hold_s'], s['episode_s'], bag,
+                storage=s['storage'], limits=self.limits, wall_timeout_s=s['episode_timeout_s'])
+        axis.reset_axis()
+        return axis.run_episode(
+            step_profile(s['start_m'], s['step_m'], s['hold_s']), s['hold_s'] + s['episode_s'],
+            bag, storage=s['storage'], step_size_m=s['step_m'], limits=self.limits,
+            wall_timeout_s=s['episode_timeout_s'], setpoint_timeout_s=s['setpoint_timeout_s'],
+            after_change_s=s['episode_s'])
