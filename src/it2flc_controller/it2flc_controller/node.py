@@ -24,7 +24,6 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -171,9 +170,7 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run it2flc_controller controller``: exit code 0 on
     Ctrl-C/SIGTERM, 2 on a bad parameter, a wrong type (``-p kp:=abc``) or a value outside its
     descriptor's range included (see :mod:`pneu_util.lifecycle`)."""
-    return run_nodes('controller', lambda: [ControllerNode()],
-                     (FuzzyError, InvalidParameterTypeException, InvalidParameterValueException),
-                     args)
+    return run_nodes('controller', lambda: [ControllerNode()], (FuzzyError,), args)
 
 
 if __name__ == '__main__':

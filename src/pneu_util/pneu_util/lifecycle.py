@@ -34,6 +34,7 @@ from types import FrameType
 from typing import Any, Protocol, TypeVar
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -141,8 +142,10 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
 
     Returns the exit code: 0 after a signal (or ``until()``), 2 with a one-line
     ``prog: error: ...`` on stderr when building the nodes raises one of ``errors`` (a bad
-    parameter, named in the message).
+    parameter, named in the message) or rclpy refuses a parameter given at start (a wrong type
+    such as ``-p kp:=abc``, or a value outside its descriptor's range).
     """
+    refused = (InvalidParameterTypeException, InvalidParameterValueException, *errors)
     stop = init(args)
     nodes: list[Node] = []
     executor: Executor | None = None
@@ -155,7 +158,7 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
         spin(executor, stop, until)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except errors as err:
+    except refused as err:
         print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
         code = 2
     finally:

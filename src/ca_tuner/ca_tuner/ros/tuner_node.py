@@ -48,7 +48,7 @@ from pneu_util.lifecycle import init
 
 def _error_line(text: str) -> None:
     """The one line of a tuner that stops on an error: ``tuner: error: <text>``."""
-    print(f'tuner: error: {text}', flush=True)
+    print(f'tuner: error: {text}', file=sys.stderr, flush=True)
 
 
 class TunerNode(Node):
