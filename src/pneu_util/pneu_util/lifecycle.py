@@ -145,7 +145,8 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
     parameter, named in the message) or rclpy refuses a parameter given at start (a wrong type
     such as ``-p kp:=abc``, or a value outside its descriptor's range).
     """
-    refused = (InvalidParameterTypeException, InvalidParameterValueException, *errors)
+    refused: tuple[type[BaseException], ...] = (
+        InvalidParameterTypeException, InvalidParameterValueException, *errors)
     stop = init(args)
     nodes: list[Node] = []
     executor: Executor | None = None
