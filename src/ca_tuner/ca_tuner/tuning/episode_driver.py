@@ -38,6 +38,7 @@ from ca_tuner.tuning.episode_monitor import (
     StepWindowMonitor,
     Verdict,
 )
+from ca_tuner.tuning.rest import RestCriterion, RestWatch
 
 __all__ = ['COMMAND_DRAIN_S', 'EpisodeDriver', 'until', 'wait_episode']
 
@@ -94,6 +95,8 @@ class EpisodeDriver:
         self._wbag: BagWriter | None = None
         self._step: StepWindowMonitor | None = None
         self._prebuf: list[tuple[str, int, Any]] = []
+        # wait_still: the rest watch fed by every state
+        self._rest: RestWatch | None = None
 
     # ------------------------------------------------------------------ primitives
     def _send_setpoint(self, position_m: float, stamp_ns: int | None) -> Any:
@@ -157,6 +160,9 @@ class EpisodeDriver:
         """A ``state`` message: the last state; in a profile episode the monitor's checks and
         the setpoint it asks for, published stamped like the state."""
         self._last_state = msg
+        rest = self._rest
+        if rest is not None:
+            rest.on_state(float(msg.position), float(msg.velocity), stamp_ns(msg.header))
         if self._wbag is not None:
             self._record('state', msg)
         with self._lock:
@@ -231,6 +237,18 @@ class EpisodeDriver:
             return (s is not None and abs(s.position - position_m) <= tol_m
                     and abs(s.velocity) <= tol_m_s)
         return until(at_rest, timeout_s, 0.002)
+
+    def wait_still(self, position_m: float, criterion: RestCriterion, timeout_s: float
+                   ) -> bool:
+        """Block until the axis has been still at ``position_m`` [m] as ``criterion`` says
+        (every state judged, on its stamp: :class:`~ca_tuner.tuning.rest.RestWatch`); False
+        after ``timeout_s`` [s, wall] (not an error)."""
+        watch = RestWatch(position_m, criterion)
+        self._rest = watch
+        try:
+            return until(lambda: watch.still, timeout_s, 0.002)
+        finally:
+            self._rest = None
 
     def confirm_setpoint(self, position: float, timeout_s: float = 5.0,
                          repeat_s: float = 0.2) -> None:

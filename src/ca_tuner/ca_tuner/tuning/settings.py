@@ -4,6 +4,7 @@
 text); :func:`check_settings` validates their values (a :class:`~ca_tuner.errors.TunerError`
 naming the bad one) and builds the search space; :func:`gains_locked_reason` tells which axes
 refuse every gain change (a controller started with ``gains_locked``: nothing to tune);
+:func:`rest_criterion` says when an axis without a reset service is at rest;
 :func:`retry_invalid` runs an episode again while it reports itself invalid (:class:`Invalid`),
 at most ``max_retries`` times.
 """
@@ -23,6 +24,7 @@ from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.tuning.episode_monitor import SafetyLimits
 from ca_tuner.tuning.offline import load_params_yaml, offline_space
 from ca_tuner.tuning.online import COSTS
+from ca_tuner.tuning.rest import RestCriterion
 from ca_tuner.tuning.warm_start import candidate_values, margin_check_on, warm_start_point
 
 T = TypeVar('T')
@@ -73,6 +75,12 @@ PARAMS: dict[str, tuple[Any, str]] = {
                                 'later than this [s, state time]'),
     'settle_timeout_s': (2.0, 'before the reset, wait this long at most for the axis to rest '
                               'at start_m [s, wall]'),
+    'rest_band_m': (RestCriterion.band_m, 'axis without a reset service: before the step the '
+                                          'axis rests within this of start_m [m]'),
+    'rest_speed_m_s': (RestCriterion.speed_m_s, '... slower than this [m/s]'),
+    'rest_time_s': (RestCriterion.time_s, '... for this long without a break [s, state time]; '
+                                          'not at rest within settle_timeout_s: the episode is '
+                                          'run again'),
     'max_gap_s': (0.02, 'rerun an episode whose recorded states have a longer gap [s]'),
     'max_retries': (3, 'reruns of an invalid episode before the tuner gives up [-]'),
     'axis_timeout_s': (30.0, 'wait this long for each axis to come up [s, wall]'),
@@ -103,7 +111,8 @@ MARGIN_PARAMS = ('min_phase_margin_deg', 'min_gain_margin_db', 'min_delay_margin
 #: parameters that must be finite and positive
 POSITIVE = ('hold_s', 'episode_s', 'episode_timeout_s', 'axis_timeout_s', 'failure_cost',
             'end_stop_m', 'max_error_m', 'max_saturated_s', 'setpoint_timeout_s',
-            'settle_timeout_s', 'max_gap_s', 'trust_region')
+            'settle_timeout_s', 'max_gap_s', 'trust_region', 'rest_band_m', 'rest_speed_m_s',
+            'rest_time_s')
 
 
 def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
@@ -190,6 +199,13 @@ def safety_limits(settings: Mapping[str, Any]) -> SafetyLimits:
     """The episode safety limits of checked ``settings``."""
     return SafetyLimits(settings['max_error_m'], settings['min_pressure_pa'],
                         settings['max_pressure_pa'], settings['max_saturated_s'])
+
+
+def rest_criterion(settings: Mapping[str, Any]) -> RestCriterion:
+    """When an axis without a reset service is at rest before a step, from checked
+    ``settings``."""
+    return RestCriterion(settings['rest_band_m'], settings['rest_speed_m_s'],
+                         settings['rest_time_s'])
 
 
 def plain_params(params: Mapping[str, Any]) -> dict[str, Any]:

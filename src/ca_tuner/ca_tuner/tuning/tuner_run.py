@@ -12,19 +12,28 @@ namespace (the node's :class:`~ca_tuner.ros.episode_node.EpisodeRunner`):
    candidate 0 with ``include_current`` (if inside the bounds); the loop is
    :class:`~ca_tuner.tuning.online.OnlineTuning`, one worker per axis. Per candidate: one
    ``set_gains`` call (a refusal costs :func:`~ca_tuner.tuning.online.refused_cost`, no
-   episode); the start setpoint confirmed; the axis left to rest there with the candidate's
-   gains; the episode (a reset step on a sim with a reset service, else the profile after
-   :meth:`Axis.reset_axis`), recorded to its bag, read back and scored
-   (:func:`~ca_tuner.tuning.online.trace_cost`). An invalid episode (the monitors' verdict, or a
-   gap in the recorded states, :func:`~ca_tuner.tuning.episode_monitor.state_gap_reason`) is run
-   again, at most ``max_retries`` times (:func:`~ca_tuner.tuning.settings.retry_invalid`).
+   episode); then, on a sim with a reset service, the start setpoint confirmed, the axis left
+   to rest there with the candidate's gains and a reset step; on an axis without one (a real
+   driver) the axis returns to the start under the **incumbent's** gains (the best scored
+   episode's so far, at first the warm start's or the controllers' own), must rest there
+   (:class:`~ca_tuner.tuning.rest.RestCriterion`: ``rest_band_m``, ``rest_speed_m_s`` for
+   ``rest_time_s``, within ``settle_timeout_s``, else the episode is invalid and run again),
+   then gets the candidate's gains and the step profile. The episode is recorded to its bag,
+   read back and scored (:func:`~ca_tuner.tuning.online.trace_cost`). After an aborted
+   episode (the safety monitor) the incumbent's gains are set back at once. An invalid
+   episode (the monitors' verdict, or a gap in the recorded states,
+   :func:`~ca_tuner.tuning.episode_monitor.state_gap_reason`) is run again, at most
+   ``max_retries`` times (:func:`~ca_tuner.tuning.settings.retry_invalid`).
    At the end the best gains are set on every controller, read back from the first and
-   written to ``controller.yaml``, and ``summary.json`` is written.
+   written to ``controller.yaml``, and ``summary.json`` is written (with the episodes' wall
+   times, ``episode_wall_s``, and which axes ran without a reset, ``reset_free``).
 """
 
 from __future__ import annotations
 
+import math
 import shutil
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -49,11 +58,13 @@ from ca_tuner.tuning.online import (
     refused_cost,
     trace_cost,
 )
+from ca_tuner.tuning.rest import RestCriterion
 from ca_tuner.tuning.settings import (
     Invalid,
     candidate_values,
     gains_locked_reason,
     plain_params,
+    rest_criterion,
     retry_invalid,
     safety_limits,
     solver_kwargs,
@@ -97,6 +108,11 @@ class Axis(Protocol):
         """Reset the plant, or wait for it to rest."""
         ...
 
+    def wait_still(self, position_m: float, criterion: RestCriterion, timeout_s: float
+                   ) -> bool:
+        """Wait until the axis has been still at ``position_m`` [m]; whether it was."""
+        ...
+
     def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
                        bag_path: Path | str, *, storage: str = ...,
                        limits: SafetyLimits | None = ..., wall_timeout_s: float = ...
@@ -136,9 +152,16 @@ class TunerRun:
         self.weights = cost_weights(self.s['cost'], self.s['failure_cost'])
         self.limits = safety_limits(self.s)
         self.output_dir = Path(self.s['output_dir'])
+        self.rest = rest_criterion(self.s)
         self._base: dict[str, Any] = {}
         self._checks: OnlineChecks | None = None
         self._has_reset: list[bool] = []
+        # the incumbent: the gains of the best scored episode so far (at first the warm
+        # start's, or the controllers' own); the axis returns to the start under them and gets
+        # them back after an aborted episode
+        self._incumbent: dict[str, float] = {}
+        self._incumbent_cost = math.inf
+        self._incumbent_lock = threading.Lock()
 
     def check_axes(self) -> str | None:
         """Wait for every axis (``axis_timeout_s``); the error naming the axes whose gains are
@@ -199,6 +222,10 @@ class TunerRun:
                               method=s['method'], ca_kwargs=solver_kwargs(s, x0),
                               precheck=self._checks.precheck,
                               refused=refused_cost(self.weights))
+        start = s['incumbent'] if s['incumbent'] is not None else current
+        self._incumbent = {n: float(v) for n, v in zip(space.names, start, strict=True)}
+        for record in tuning.records:  # a resumed run: the best scored episode so far
+            self._offer(record)
         wall = time.monotonic()
         n_before = len(tuning.records)
         result = tuning.run()
@@ -222,6 +249,8 @@ class TunerRun:
             'episodes_run': n_run, 'wall_s': wall,
             'episodes_per_min': 60.0 * n_run / wall if wall > 0 else None,
             'episode': {k: s[k] for k in ('start_m', 'step_m', 'hold_s', 'episode_s', 'storage')},
+            'reset_free': [not r for r in self._has_reset],
+            'episode_wall_s': _wall_stats(tuning.records[n_before:]),
         })
         write_json_atomic(out / 'summary.json', summary)
         self.log(f'best cost {result.fun:.6g} with {dict(result.x_dict)}, applied to '
@@ -246,7 +275,7 @@ class TunerRun:
             shutil.rmtree(bag, ignore_errors=True)
 
         def attempt() -> EpisodeRecord | Invalid:
-            res = self._run_step(worker, bag)
+            res = self._run_step(worker, bag, x)
             if not res.valid:
                 return Invalid(res.message)
             try:
@@ -263,24 +292,75 @@ class TunerRun:
             return EpisodeRecord.scored(g, i, x, score, completed=res.completed,
                                         message=res.message, bag=bag, namespace=axis.ns,
                                         wall_s=time.monotonic() - t0)
-        return retry_invalid(attempt, s['max_retries'], where=axis.ns or '/', on_retry=rerun)
+        record = retry_invalid(attempt, s['max_retries'], where=axis.ns or '/', on_retry=rerun)
+        self._offer(record)
+        return record
 
-    def _run_step(self, worker: int, bag: Path) -> EpisodeResult:
-        """One step episode on axis ``worker`` into ``bag``, from rest at ``start_m``."""
+    def _offer(self, record: EpisodeRecord) -> None:
+        """A scored, completed episode better than the incumbent makes its gains the
+        incumbent."""
+        if record.bag is None or not record.completed or record.failed:
+            return
+        with self._incumbent_lock:
+            if record.cost < self._incumbent_cost:
+                self._incumbent, self._incumbent_cost = dict(record.x), float(record.cost)
+
+    def _restore_incumbent(self, axis: Axis, why: str) -> None:
+        """Give ``axis`` the incumbent's gains (after an abort, or to return to the start)."""
+        with self._incumbent_lock:
+            x = dict(self._incumbent)
+        ok, reason = axis.set_gains(candidate_params(x, self._base))
+        if not ok:
+            raise TunerError(f'{axis.ns or "/"}: the incumbent gains {x} were refused ({why}): '
+                             f'{reason}')
+
+    def _run_step(self, worker: int, bag: Path, x: Mapping[str, float]) -> EpisodeResult:
+        """One step episode of candidate ``x`` (its gains already set) on axis ``worker`` into
+        ``bag``, from rest at ``start_m``; after an abort the incumbent's gains are set back."""
+        res = self._step_episode(worker, bag, x)
+        if not res.completed and res.message.startswith('aborted'):
+            self._restore_incumbent(self.axes[worker], res.message)
+            self.warn(f'{self.axes[worker].ns or "/"}: {res.message}; the incumbent gains are '
+                      'back on the controller')
+        return res
+
+    def _step_episode(self, worker: int, bag: Path, x: Mapping[str, float]) -> EpisodeResult:
         s, axis = self.s, self.axes[worker]
-        axis.confirm_setpoint(s['start_m'])
-        # back to the start with the candidate's own gains, so that the reset below is a
-        # small jump and the controller's filters start nearly at rest
-        axis.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
         if self._has_reset[worker]:
+            axis.confirm_setpoint(s['start_m'])
+            # back to the start with the candidate's own gains, so that the reset below is a
+            # small jump and the controller's filters start nearly at rest
+            axis.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
             # deterministic: a reset-flagged start, setpoints scheduled on the state stamps,
             # the bag cut to the episode's stamps (the same gains give the same bag)
             return axis.run_reset_step(
                 s['start_m'], s['step_m'], s['hold_s'], s['episode_s'], bag,
                 storage=s['storage'], limits=self.limits, wall_timeout_s=s['episode_timeout_s'])
-        axis.reset_axis()
+        # no reset service (a real driver): back to the start under the incumbent's gains,
+        # still there for rest_time_s, then the candidate's gains and the step
+        self._restore_incumbent(axis, 'return to the start')
+        axis.confirm_setpoint(s['start_m'])
+        if not axis.wait_still(s['start_m'], self.rest, s['settle_timeout_s']):
+            return EpisodeResult(None, False, f'invalid: the axis did not rest at start_m = '
+                                 f"{s['start_m']} m within settle_timeout_s = "
+                                 f"{s['settle_timeout_s']} s ({self.rest})", 0, 0.0, False)
+        ok, reason = axis.set_gains(candidate_params(x, self._base))
+        if not ok:
+            return EpisodeResult(None, False, f'invalid: the candidate gains were refused after '
+                                 f'the return to the start: {reason}', 0, 0.0, False)
         return axis.run_episode(
             step_profile(s['start_m'], s['step_m'], s['hold_s']), s['hold_s'] + s['episode_s'],
             bag, storage=s['storage'], step_size_m=s['step_m'], limits=self.limits,
             wall_timeout_s=s['episode_timeout_s'], setpoint_timeout_s=s['setpoint_timeout_s'],
             after_change_s=s['episode_s'])
+
+
+def _wall_stats(records: Sequence[EpisodeRecord]) -> dict[str, float | int | None]:
+    """Count, mean, median and largest wall time [s] of the episodes that ran."""
+    walls = sorted(r.wall_s for r in records if r.bag is not None)
+    if not walls:
+        return {'n': 0, 'mean': None, 'median': None, 'max': None}
+    mid = len(walls) // 2
+    median = walls[mid] if len(walls) % 2 else 0.5 * (walls[mid - 1] + walls[mid])
+    return {'n': len(walls), 'mean': sum(walls) / len(walls), 'median': median,
+            'max': walls[-1]}

@@ -26,6 +26,7 @@ from ca_tuner.errors import TunerError
 from ca_tuner.tuning import episode_driver
 from ca_tuner.tuning.episode_driver import EpisodeDriver, until, wait_episode
 from ca_tuner.tuning.episode_monitor import EpisodeMonitor, SafetyLimits, step_profile
+from ca_tuner.tuning.rest import RestCriterion
 
 ROOT = Path(__file__).resolve().parents[4]
 STORE = pneu_typestore(ROOT / 'src' / 'pneu_msgs' / 'msg')
@@ -231,6 +232,25 @@ def test_wait_for_rest_and_reset_axis_without_service() -> None:
     try:
         with pytest.raises(TunerError, match='did not come to rest within 0.05 s'):
             moving.reset_axis(settle_timeout_s=0.05)
+    finally:
+        moving.stop()
+
+
+def test_wait_still_judges_every_state_on_its_stamp() -> None:
+    """Still at the start for rest_time_s of state time: True; a moving axis or one away from
+    the target: False after the timeout; the watch is gone afterwards."""
+    fake = FakeAxis(reset=False).start()
+    try:
+        fake.confirm_setpoint(0.01)
+        assert fake.wait_still(0.01, RestCriterion(band_m=1e-4, time_s=0.05), timeout_s=10.0)
+        assert not fake.wait_still(0.02, RestCriterion(band_m=1e-4, time_s=0.05),
+                                   timeout_s=0.1)
+        assert fake._rest is None
+    finally:
+        fake.stop()
+    moving = FakeAxis(reset=False, velocity=0.1).start()
+    try:
+        assert not moving.wait_still(0.0, RestCriterion(speed_m_s=0.01), timeout_s=0.1)
     finally:
         moving.stop()
 

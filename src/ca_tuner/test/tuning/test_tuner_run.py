@@ -54,11 +54,14 @@ class FakeAxis:
 
     def __init__(self, ns: str, *, locked: bool = False, reset: bool = True,
                  refuse: float | None = None, invalid: int = 0,
-                 refuse_after: int | None = None) -> None:
+                 refuse_after: int | None = None, restless: int = 0,
+                 abort: float | None = None) -> None:
         self.ns = ns
         self.params = {**ControllerConfig().to_params(), 'gains_locked': locked}
         self.reset, self.refuse, self.invalid = reset, refuse, invalid
         self.refuse_after = refuse_after  # refuse every set_gains call after this many
+        self.restless = restless  # wait_still fails this many times
+        self.abort = abort  # episodes with kp above this are aborted by the safety monitor
         self.calls: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
 
@@ -101,6 +104,13 @@ class FakeAxis:
         self._call('reset_axis')
         return 'no reset service: axis at rest'
 
+    def wait_still(self, position_m: float, criterion: Any, timeout_s: float) -> bool:
+        self._call('wait_still', (position_m, criterion, timeout_s))
+        if self.restless:
+            self.restless -= 1
+            return False
+        return True
+
     def _record(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
                 bag_path: Path | str) -> EpisodeResult:
         """The episode's bag; an invalid result while ``invalid`` episodes are left."""
@@ -126,6 +136,9 @@ class FakeAxis:
                     disturbance_force=0.0, status=8 if k == 0 else 0, sequence=k), t)
                 bag.write('valve_command', T['pneu_msgs/msg/ValveCommand'](
                     header=_header(t), voltage=1.0), t)
+        if self.abort is not None and float(self.params['kp']) > self.abort:
+            return EpisodeResult(Path(bag_path), False, 'aborted: |r - y| too large', n,
+                                 hold_s + episode_s, True)
         return EpisodeResult(Path(bag_path), True, 'completed', n, hold_s + episode_s, True)
 
     def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
@@ -214,16 +227,73 @@ def test_each_episode_from_rest_at_the_start(tmp_path: Path) -> None:
     assert ('wait_for_rest', (0.01, 1.5)) in axis.calls
 
 
-def test_without_reset_service_the_profile_episode(tmp_path: Path) -> None:
-    """An axis without the sim's reset is reset by waiting, then driven by the step profile,
-    recorded ``episode_s`` past the change."""
+def test_without_reset_service_the_axis_returns_under_the_incumbent(tmp_path: Path) -> None:
+    """An axis without the sim's reset: per episode the candidate's gains are checked, the
+    incumbent's set for the return, the start confirmed, rest awaited (the rest criterion of
+    the settings), the candidate's gains set again, then the step profile, recorded
+    ``episode_s`` past the change; the incumbent is the best scored episode so far."""
     axis = FakeAxis('', reset=False)
-    tuner, _ = _run(settings(tmp_path, iterations=0), [axis])
-    tuner.run()
+    s = settings(tmp_path, iterations=1, rest_band_m=2e-4, rest_time_s=0.3,
+                 settle_timeout_s=4.0)
+    tuner, _ = _run(s, [axis])
+    summary = tuner.run()
     calls = [c for c in axis.calls if c[0] == 'run_episode']
-    assert len(calls) == 4 and 'run_reset_step' not in axis.names()
+    assert len(calls) == 8 and 'run_reset_step' not in axis.names()
+    assert 'reset_axis' not in axis.names()
     assert calls[0][1] == (0.0, 0.05, pytest.approx(0.35), 0.05, 0.5, 0.3)
-    assert axis.names().count('reset_axis') == 4
+    names = axis.names()
+    first = names.index('run_episode')
+    assert names[first - 5:first + 1] == ['set_gains', 'set_gains', 'confirm_setpoint',
+                                         'wait_still', 'set_gains', 'run_episode']
+    waits = [c[1] for c in axis.calls if c[0] == 'wait_still']
+    assert all(w[0] == 0.0 and w[2] == 4.0 for w in waits)
+    assert waits[0][1].band_m == 2e-4 and waits[0][1].time_s == 0.3
+    # the return of each episode is under the best gains scored before it
+    sets = [c[1]['kp'] for c in axis.calls if c[0] == 'set_gains']
+    returns = sets[1::3]
+    episodes = summary['episodes']
+    best = ControllerConfig().to_params()['kp']  # the controller's own gains first
+    best_cost = math.inf
+    for e, kp_return in zip(episodes, returns, strict=True):
+        assert kp_return == pytest.approx(best), (e, kp_return)
+        if e['cost'] < best_cost:
+            best, best_cost = e['x']['kp'], e['cost']
+    assert summary['reset_free'] == [True]
+    assert summary['episode_wall_s']['n'] == 8 and summary['episode_wall_s']['max'] > 0.0
+
+
+def test_an_axis_that_does_not_rest_gives_an_invalid_episode_run_again(tmp_path: Path
+                                                                       ) -> None:
+    axis = FakeAxis('', reset=False, restless=2)
+    tuner, lines = _run(settings(tmp_path, iterations=0), [axis])
+    tuner.run()
+    assert axis.names().count('wait_still') == 4 + 2
+    assert axis.names().count('run_episode') == 4
+    assert sum('did not rest at start_m' in w for w in lines.warn) == 2
+
+
+@pytest.mark.parametrize('reset', [True, False])
+def test_an_aborted_episode_gets_the_incumbent_gains_back(tmp_path: Path, reset: bool) -> None:
+    """The safety monitor aborts candidates with kp > 6: right after each abort the
+    controller gets the incumbent's gains (the controller's own ones before any better)."""
+    axis = FakeAxis('', reset=reset, abort=6.0)
+    tuner, lines = _run(settings(tmp_path, iterations=1), [axis])
+    summary = tuner.run()
+    aborted = [e for e in summary['episodes'] if e['message'].startswith('aborted')]
+    assert aborted and all(not e['completed'] for e in aborted)
+    runs = [k for k, c in enumerate(axis.calls) if c[0] in ('run_episode', 'run_reset_step')]
+    # the gains of each episode: the last ones set before it
+    kp_at = [float(next(c[1]['kp'] for c in reversed(axis.calls[:k]) if c[0] == 'set_gains'))
+             for k in runs]
+    n_abort = 0
+    for k, kp in zip(runs, kp_at, strict=True):
+        if kp > 6.0:
+            n_abort += 1
+            after = axis.calls[k + 1]
+            assert after[0] == 'set_gains' and after[1]['kp'] <= 6.0, after
+    assert n_abort == len(aborted)
+    assert sum('the incumbent gains are back' in w for w in lines.warn) == len(aborted)
+    assert summary['best_x']['kp'] <= 6.0
 
 
 def test_refused_candidates_cost_without_an_episode(tmp_path: Path) -> None:
