@@ -107,7 +107,7 @@ def scalar_us(make: Callable[[], object], n: int, repeat: int) -> float:
     rng = np.random.default_rng(0)
     y = 0.1 * (1 - np.exp(-np.arange(n) / 50.0)) + rng.normal(0, 1e-4, n)
     t = np.arange(n) * 1e-3
-    args = list(zip(t.tolist(), [0.1] * n, y.tolist()))
+    args = list(zip(t.tolist(), [0.1] * n, y.tolist(), strict=True))
 
     def run() -> None:
         c = make()

@@ -55,7 +55,7 @@ def one_generation_baselines(plants: list, n_scalar: int, t_end: float
     rng = np.random.default_rng(0)
     cfgs = [ControllerConfig(kp=float(a), kd=float(b), ka=float(c))
             for a, b, c in zip(rng.uniform(3, 8, 20), rng.uniform(0.05, 0.2, 20),
-                               rng.uniform(8, 16, 20))]
+                               rng.uniform(8, 16, 20), strict=True)]
     prof = Profile.step(0.1)
     members = [(c, p) for c in cfgs for p in plants]
     t0 = time.perf_counter()

@@ -95,7 +95,8 @@ def main() -> None:
         n = episodes_to(fs, 1.02 * ref)
         b20 = min(fs[:20])
         b40 = min(fs[:40])
-        refused = sum(check.refusal(dict(zip(space.names, row))) is not None for row in xs)
+        refused = sum(check.refusal(dict(zip(space.names, row, strict=True))) is not None
+                      for row in xs)
         widest = float(np.max(np.abs(xs / offline.x - 1.0)))
         print(f'{label:5} {n:>15.0f}   {b20:.5g}  {b40:.5g}  {res.fun:.5g}  '
               f'{refused:>4} of {len(fs):<4}     {widest:.3g}')

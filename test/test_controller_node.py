@@ -84,7 +84,7 @@ class Harness:
         res = self.probe.call(self.get_srv, GetParameters.Request(names=list(names)))
         return [Parameter.from_parameter_msg(
             __import__('rcl_interfaces.msg', fromlist=['Parameter']).Parameter(name=n, value=v)
-        ).value for n, v in zip(names, res.values)]
+        ).value for n, v in zip(names, res.values, strict=True)]
 
 
 @pytest.mark.parametrize(('arg', 'names'), [

@@ -104,7 +104,7 @@ def _params(probe: Any, ns: str, names: list[str]) -> dict[str, Any]:
 
     client = probe.node.create_client(GetParameters, f'{ns}/controller/get_parameters')
     res = probe.call(client, GetParameters.Request(names=names))
-    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
 
 
 def _set(probe: Any, ns: str, values: dict[str, Any], atomic: bool) -> list[Any]:
@@ -170,7 +170,8 @@ def test_locked_controller_refuses_changes_and_commands_as_its_twin(spawn: Any, 
     other = Controller(ControllerConfig.from_params(changed))
     if_applied = [other.step(k * MS * 1e-9, 0.1, y, P1, P2).command
                   for k, y in enumerate(positions)]
-    assert sum(a != b for a, b in zip(if_applied, expected)) > N_COMPARED // 2  # discriminates
+    # discriminates
+    assert sum(a != b for a, b in zip(if_applied, expected, strict=True)) > N_COMPARED // 2
     assert len(set(locked_cmds)) > N_COMPARED // 2  # a moving loop, not a constant 0 V
 
     log = spawn.log('controllerlocked')

@@ -128,7 +128,7 @@ def test_rosbags_type_gives_same_cdr_bytes(name: str) -> None:
     ours = bytes(store.serialize_cdr(cls(header=header, **VALUES[name]), msgtype))
     theirs = bytes(serialize_message(generated(name)))
     assert len(ours) == len(theirs)
-    differing = {i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b}
+    differing = {i for i, (a, b) in enumerate(zip(ours, theirs, strict=True)) if a != b}
     assert differing <= padding_bytes(generated(name)), sorted(differing)
     back = store.deserialize_cdr(theirs, msgtype)
     assert bytes(store.serialize_cdr(back, msgtype)) == ours

@@ -279,7 +279,7 @@ def test_replay_read_plan_serializes_every_item(tmp_path: Path) -> None:
     assert (duration_ns, namespace) == (duration, '') and duration == 90 * MS  # to 100 ms
     assert [(due, topic) for due, topic, _ in plan] == [(i.due_ns, i.topic) for i in items]
     assert {topic for _, topic, _ in plan} == {'setpoint', 'state', 'valve_command'}
-    for (_, topic, data), item in zip(plan, items):
+    for (_, topic, data), item in zip(plan, items, strict=True):
         assert STORE.deserialize_cdr(data, TOPIC_TYPES[topic]) == item.msg
 
 

@@ -411,7 +411,7 @@ def test_score_bag_cli_broken_bags(broken: dict[str, tuple[Path, str]], tmp_path
     assert 'Traceback' not in proc.stderr + proc.stdout
     lines = proc.stderr.splitlines()
     assert len(lines) == len(CASES), proc.stderr
-    for line, case in zip(lines, CASES):
+    for line, case in zip(lines, CASES, strict=True):
         path, pattern = broken[case]
         assert line.startswith(f'score_bag: error: {path}: '), line
         assert re.search(pattern, line), line

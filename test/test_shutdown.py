@@ -141,7 +141,7 @@ def _run_round(spawn: Any, probe: Any, tmp: Path, case: Case, tag: str,
         tails = {label: spawn.log(label)[-700:] for label, _ in spawn.procs}
         raise AssertionError(f'{err}; logs: {tails}') from None
     results = []
-    for (ns, proc), sig in zip(targets, signals):
+    for (ns, proc), sig in zip(targets, signals, strict=True):
         start = counts[ns]
         probe.wait_until(lambda ns=ns, start=start: counts[ns] > start, 30.0,
                          f'{ns}: messages still flowing')

@@ -57,7 +57,7 @@ def _controller_params(probe: Any, ns: str, names: list[str]) -> dict[str, Any]:
 
     client = probe.node.create_client(GetParameters, f'{ns}/controller/get_parameters')
     res = probe.call(client, GetParameters.Request(names=names))
-    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
 
 
 def _controller_names(probe: Any, ns: str) -> set[str]:
@@ -95,7 +95,7 @@ def _check_result(summary: dict[str, Any], out: Path) -> None:
     assert summary['best_x'] == best['x']
     history = summary['history']
     assert len(history) == ITERATIONS + 1
-    assert all(b <= a for a, b in zip(history, history[1:]))
+    assert all(b <= a for a, b in zip(history, history[1:], strict=False))
     assert history[0] == summary['generation_best'][0]
     assert summary['best_cost'] <= history[0]
     default = next(e for e in episodes if (e['generation'], e['candidate']) == (0, 0))

@@ -65,7 +65,7 @@ def declared_scripts(package: str) -> dict[str, str]:
     scripts: dict[str, str] = {}
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values):
+            for key, value in zip(node.keys, node.values, strict=True):
                 if isinstance(key, ast.Constant) and key.value == 'console_scripts':
                     for item in value.elts:  # type: ignore[attr-defined]
                         name, target = (s.strip() for s in item.value.split('='))

@@ -353,7 +353,7 @@ def replay_plan(
         sched = replay_schedule([lt for lt, _ in stream], 1.0, start_offset_s=start_offset_s,
                                 origin_ns=origin, end_ns=end, carry_in=name == 'setpoint')
         duration = sched.duration_ns
-        for i, due in zip(sched.index.tolist(), sched.due_ns.tolist()):
+        for i, due in zip(sched.index.tolist(), sched.due_ns.tolist(), strict=True):
             items.append((due, rank, i, PlanItem(due, name, stream[i][1])))
     items.sort(key=lambda item: item[:3])
     return [item[3] for item in items], duration

@@ -72,7 +72,7 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
 
     # 2 convergence
     fig, axes = plt.subplots(1, 2, figsize=(9.6, 4.0), sharey=False)
-    for ax, mode in zip(axes, TUNING_MODES):
+    for ax, mode in zip(axes, TUNING_MODES, strict=True):
         for key in order:
             if not key.endswith(mode):
                 continue
@@ -215,7 +215,7 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
     save(fig, 'bode.png')
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    for ax, key in zip(axes, (PRIMARY, PRIMARY.replace('it2', 't1'))):
+    for ax, key in zip(axes, (PRIMARY, PRIMARY.replace('it2', 't1')), strict=True):
         cfg = configs[key]
         e = np.linspace(-1.5 / cfg.kp, 1.5 / cfg.kp, 61)
         de = np.linspace(-1.5 / cfg.kd, 1.5 / cfg.kd, 61)

@@ -81,10 +81,11 @@ class BayesianOptimization(BatchSolver):
         self._names = self._space.names
         self._dists: dict[str, BaseDistribution] = {
             name: FloatDistribution(float(lo), float(hi))
-            for name, lo, hi in zip(self._names, self._lo, self._hi)}
+            for name, lo, hi in zip(self._names, self._lo, self._hi, strict=True)}
         if self._x0 is not None:
             for row in self._x0:
-                self._study.enqueue_trial({name: float(v) for name, v in zip(self._names, row)})
+                self._study.enqueue_trial({name: float(v) for name, v
+                                           in zip(self._names, row, strict=True)})
         self._trials: list[Any] = []
 
     def _propose(self) -> NDArray[np.float64]:
@@ -93,7 +94,7 @@ class BayesianOptimization(BatchSolver):
                         dtype=float)
 
     def _observe(self, z: NDArray[np.float64], costs: NDArray[np.float64]) -> None:
-        for trial, cost in zip(self._trials, costs):
+        for trial, cost in zip(self._trials, costs, strict=True):
             self._study.tell(trial, float(cost))
         self._trials = []
 

@@ -226,7 +226,7 @@ class SearchSpace:
         if arr.ndim != 1:
             msg = f'to_dict takes one candidate of shape ({self.n},), got {arr.shape!r}'
             raise TunerError(msg)
-        return {name: float(value) for name, value in zip(self.names, arr)}
+        return {name: float(value) for name, value in zip(self.names, arr, strict=True)}
 
     def from_dict(self, d: Mapping[str, float]) -> NDArray[np.float64]:
         """``{name: value}`` (exactly the space's names) as an array ``(n,)``.

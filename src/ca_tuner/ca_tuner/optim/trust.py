@@ -102,7 +102,7 @@ class TrustRegion:
             msg = f'the incumbent is one candidate of shape ({space.n},), got {x.shape!r}'
             raise TunerError(msg)
         lo, hi = space.bounds[:, 0], space.bounds[:, 1]
-        for name, v, a, b in zip(space.names, x, lo, hi):
+        for name, v, a, b in zip(space.names, x, lo, hi, strict=True):
             if not a <= v <= b:
                 msg = (f'incumbent {name} = {float(v)!r} lies outside the bounds '
                        f'[{float(a)!r}, {float(b)!r}]')

@@ -164,7 +164,7 @@ class EpisodeRunner(Node, EpisodeDriver):
         result = self._call(lambda: self._params.get_parameters(names), timeout_s,
                             'get_parameters')
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
-                for n, v in zip(names, result.values)}
+                for n, v in zip(names, result.values, strict=True)}
 
     def close(self) -> None:
         """Stop spinning and destroy the nodes."""

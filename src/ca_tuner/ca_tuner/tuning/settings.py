@@ -157,7 +157,8 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     if len(lo) != len(hi) or (lo and len(lo) != len(names)):
         raise TunerError(f'lower_bounds {lo!r} and upper_bounds {hi!r} need one value per '
                          f'variable {names!r} (or both empty for the defaults)')
-    s['space'] = offline_space(names, dict(zip(names, zip(lo, hi))) if lo else None)
+    bounds = dict(zip(names, zip(lo, hi, strict=True), strict=True)) if lo else None
+    s['space'] = offline_space(names, bounds)
     s['incumbent'] = s['warm_start_params'] = None
     if s['warm_start']:
         try:

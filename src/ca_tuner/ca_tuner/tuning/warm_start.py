@@ -195,7 +195,7 @@ def online_checks(settings: Mapping[str, Any], base: Mapping[str, Any]) -> Onlin
     if differ:
         warnings.append(f'warm start {source!r}: the controller runs other values than the file '
                         f'for {differ} (the file is read only for {names})')
-    x = dict(zip(names, incumbent))
+    x = dict(zip(names, incumbent, strict=True))
     why = None if check is None else check.refusal(x)
     if why is not None:
         error = (f'warm start {source!r}: the incumbent {x} fails the margin check ({why}); '
@@ -208,7 +208,7 @@ def online_checks(settings: Mapping[str, Any], base: Mapping[str, Any]) -> Onlin
 def _differs(a: Any, b: Any) -> bool:
     if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
         try:
-            return len(a) != len(b) or any(_differs(u, v) for u, v in zip(a, b))
+            return len(a) != len(b) or any(_differs(u, v) for u, v in zip(a, b, strict=True))
         except TypeError:
             return True
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(

@@ -140,7 +140,7 @@ def test_resume_from_checkpoint_equals_uninterrupted(method: str, stop_after: in
     assert resumed.nfev == sum(x.shape[0] for x in asked_part)
     drive(resumed, edge_cost, asked=asked_part)
     assert len(asked_part) == len(asked_full)
-    for x, y in zip(asked_part, asked_full):
+    for x, y in zip(asked_part, asked_full, strict=True):
         np.testing.assert_array_equal(x, y)
     same(resumed.result(), full.result())
     same(optimize(edge_cost, space, state=json.loads(text)), full.result())

@@ -129,7 +129,7 @@ def test_warm_start_stays_in_the_region(method: str) -> None:
     rec = Recorder(solver, far_cost)
     rec.run()
     np.testing.assert_array_equal(rec.batches[0][0], INCUMBENT)
-    for x, b in zip(rec.batches, rec.regions):
+    for x, b in zip(rec.batches, rec.regions, strict=True):
         assert np.all(x >= b[:, 0]) and np.all(x <= b[:, 1]), (method, x, b)
     np.testing.assert_allclose(rec.regions[0], [[3.5, 6.5], [8.4, 15.6], [0.0, 0.003]])
     res = solver.result()
@@ -197,7 +197,7 @@ def test_warm_start_resumes_to_the_uninterrupted_result(method: str, stop_after:
     cut.solver = resumed
     cut.run()
     assert len(cut.batches) == len(ref.batches)
-    for x, y in zip(cut.batches, ref.batches):
+    for x, y in zip(cut.batches, ref.batches, strict=True):
         np.testing.assert_array_equal(x, y)
     a, b = resumed.result(), full.result()
     np.testing.assert_array_equal(a.x, b.x)

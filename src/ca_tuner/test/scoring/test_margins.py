@@ -58,7 +58,7 @@ def test_margins_at_plants_equal_the_loop_of_each_plant() -> None:
     cfg = ControllerConfig(k_pf=0.01)
     at = margins_at_plants(cfg)
     assert [n for n, _ in at] == [n for n, _ in margin_plants()]
-    for (_, p), (_, m) in zip(margin_plants()[:5], at[:5]):
+    for (_, p), (_, m) in zip(margin_plants()[:5], at[:5], strict=True):
         assert m == loop_margins(cfg, p)
         num, den, _ = loop_tf(cfg, p)
         ref = stability_margins(num, den)
@@ -127,7 +127,7 @@ def test_violation_is_graded_and_bounded() -> None:
     assert lim.violation(_m(stable=False), []) == 4.0
     # the penalty: weight (1 + V), monotone, finite, at most 5 weight
     pens = [lim.penalty(ok, [_m(pm=pm)]) for pm in (34.9, 30.0, 20.0, 10.0, 0.0, -50.0)]
-    assert pens[0] > lim.weight and all(a < b for a, b in zip(pens, pens[1:-1]))
+    assert pens[0] > lim.weight and all(a < b for a, b in zip(pens, pens[1:-1], strict=False))
     assert pens[-1] == pens[-2] == 2.0 * lim.weight
     assert lim.penalty(_m(stable=False), []) == 5.0 * lim.weight
     # a zero limit is met by any non-negative margin

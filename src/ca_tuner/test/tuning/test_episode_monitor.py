@@ -181,7 +181,8 @@ def test_profile_monitor_republishes_then_invalid_when_the_step_is_not_taken() -
                                   setpoint_timeout_s=0.05)
     # published at the change, again every 5 ms, until the timeout makes it invalid
     sent = [k for k, p in enumerate(published) if p is not None]
-    assert sent[0] == 100 and all(b - a in (5, 6) for a, b in zip(sent[:-1], sent[1:]))
+    assert sent[0] == 100 and all(b - a in (5, 6)
+                                  for a, b in zip(sent[:-1], sent[1:], strict=True))
     assert len(sent) >= 9 and sent[-1] <= 151  # none after the timeout (at 150-151 ms)
     assert mon.verdict() == ('invalid: the controller did not take the setpoint 0.05 m within '
                              '0.05 s (state time)', False, False)
