@@ -27,8 +27,6 @@ import math
 import time
 from pathlib import Path
 
-import yaml
-
 from ca_tuner.scoring.moves import (
     Move,
     MoveTargets,
@@ -37,6 +35,7 @@ from ca_tuner.scoring.moves import (
     standard_moves,
     summarize,
 )
+from ca_tuner.scoring.presets import is_controller_params_file
 from ca_tuner.tuning.offline import load_params_yaml
 from it2flc_controller import CONTROLLER_TYPES, ControllerConfig
 from pneu_plant_sim.driver.preset import load_preset
@@ -53,8 +52,7 @@ def shipped_controllers() -> list[tuple[str, ControllerConfig]]:
     """The default of each type and every controller parameter file under ``src/*/config``."""
     out = [(f'default {t}', ControllerConfig(controller_type=t)) for t in CONTROLLER_TYPES]
     for path in sorted(ROOT.glob('src/*/config/**/*.yaml')):
-        doc = yaml.safe_load(path.read_text())
-        if isinstance(doc, dict) and 'plant_sim' in doc:
+        if not is_controller_params_file(path):
             continue  # a plant preset
         out.append((path.stem, ControllerConfig.from_params(load_params_yaml(path))))
     return out

@@ -4,17 +4,25 @@ from __future__ import annotations
 
 import math
 import subprocess
+from pathlib import Path
 
 import pytest
-from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rcl_interfaces.srv import (
+    DescribeParameters,
+    GetParameters,
+    SetParameters,
+    SetParametersAtomically,
+)
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from ros_harness import executable  # test/ is on sys.path (conftest.py)
 
-from it2flc_controller import Controller, ControllerConfig
+from ca_tuner.tuning.offline import load_params_yaml
+from it2flc_controller import COMPENSATION_FIELDS, PARAM_RANGES, Controller, ControllerConfig
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 
 S = ControllerState
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class Harness:
@@ -213,3 +221,31 @@ def test_scheduled_setpoints_and_reset_flag(spawn, probe) -> None:
     cmd, diag = h.answer(msg_stamp)
     assert diag.safe_reason == S.SAFE_PLANT_RESET and diag.error_rate == 0.0
     assert cmd.voltage != 0.0
+
+
+def test_compensation_parameters_declared_with_descriptors(spawn, probe) -> None:
+    """Every compensation field is a ROS parameter with its unit, description and range; a
+    realistic controller file loads through --params-file, and the node commands exactly as
+    the core with that config (here the rest zone's 0 V hold and the overlap inverse)."""
+    path = ROOT / 'src' / 'it2flc_controller' / 'config' / 'realistic_32mm_it2.yaml'
+    h = Harness(probe, spawn, ['--params-file', str(path), '-p', 'stale_timeout_s:=10.0'])
+    client = probe.node.create_client(DescribeParameters, '/controller/describe_parameters')
+    res = probe.call(client, DescribeParameters.Request(names=list(COMPENSATION_FIELDS)))
+    for name, desc in zip(COMPENSATION_FIELDS, res.descriptors, strict=True):
+        rng = PARAM_RANGES[name]
+        assert desc.name == name
+        assert desc.description == f'{rng.description} [{rng.unit}]'
+        assert (desc.floating_point_range[0].from_value,
+                desc.floating_point_range[0].to_value) == (rng.min, rng.max)
+    config = ControllerConfig.from_params(load_params_yaml(path))
+    assert h.get(*COMPENSATION_FIELDS) == [getattr(config, n) for n in COMPENSATION_FIELDS]
+    h.sp_pub.publish(PositionSetpoint(position=0.1))
+    probe.wait_until(lambda: h.answer(h.state(0.0))[1].setpoint == 0.1, 5.0, 'setpoint')
+    core = Controller(config)
+    t0 = h.now_ns() - 10**9  # a clock jump backwards: the node's filters reset here
+    for k, y in enumerate((0.0, 0.05, 0.0999, 0.09995, 0.1, 0.1)):
+        stamp = t0 + k * 1_000_000
+        expected = core.step((stamp - t0) * 1e-9, 0.1, y, 3.7e5, 3.6e5)
+        cmd, _ = h.answer(h.state(y, 3.7e5, 3.6e5, stamp_ns=stamp))
+        assert cmd.voltage == expected.command, k  # bit for bit
+    assert core.at_rest and abs(expected.command) > 0.0  # the hold law vents the 10.6 N

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from .control.config import (
         ANTIWINDUP_STRATEGIES,
         CHOICES,
+        COMPENSATION_FIELDS,
         CONTROLLER_TYPES,
         DEFAULT_GAINS,
         DERIVATIVE_SOURCES,
@@ -40,10 +41,10 @@ if TYPE_CHECKING:
     from .fuzzy.rules import IT2FLS, RULE_LEVEL, firing_intervals
     from .fuzzy.sets import GaussianUncertainMean, GaussianUncertainStd, IT2Set
 
-__all__ = ['ANTIWINDUP_STRATEGIES', 'CHOICES', 'CONTROLLER_TYPES', 'DEFAULT_GAINS',
-           'DERIVATIVE_SOURCES', 'ENGINES', 'IT2FLS', 'PARAM_RANGES', 'REDUCERS', 'RULE_LEVEL',
-           'BatchController', 'BatchOutput', 'Controller', 'ControllerConfig', 'FuzzyError',
-           'GaussianUncertainMean', 'GaussianUncertainStd', 'IT2Set', 'ParamRange',
+__all__ = ['ANTIWINDUP_STRATEGIES', 'CHOICES', 'COMPENSATION_FIELDS', 'CONTROLLER_TYPES',
+           'DEFAULT_GAINS', 'DERIVATIVE_SOURCES', 'ENGINES', 'IT2FLS', 'PARAM_RANGES', 'REDUCERS',
+           'RULE_LEVEL', 'BatchController', 'BatchOutput', 'Controller', 'ControllerConfig',
+           'FuzzyError', 'GaussianUncertainMean', 'GaussianUncertainStd', 'IT2Set', 'ParamRange',
            'StepOutput', 'brute_force_reduce', 'control_surface', 'ekm_reduce',
            'firing_intervals', 'fls_from_config', 'km_reduce', 'switch_reduce']
 
@@ -52,6 +53,7 @@ __getattr__, __dir__ = lazy_exports(__name__, {
     'BatchController': '.control.batch',
     'BatchOutput': '.control.batch',
     'CHOICES': '.control.config',
+    'COMPENSATION_FIELDS': '.control.config',
     'CONTROLLER_TYPES': '.control.config',
     'Controller': '.control.controller',
     'ControllerConfig': '.control.config',

@@ -41,6 +41,10 @@ if TYPE_CHECKING:
         margins_of_tf,
     )
     from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
+    from ca_tuner.scoring.presets import (
+        is_controller_params_file,
+        preset_for,
+    )
     from ca_tuner.scoring.profile import Profile
 
 _EXPORTS = {
@@ -53,6 +57,7 @@ _EXPORTS = {
     'MarginLimits': 'ca_tuner.scoring.margins',
     'Profile': 'ca_tuner.scoring.profile',
     'aggregate': 'ca_tuner.scoring.cost',
+    'is_controller_params_file': 'ca_tuner.scoring.presets',
     'linearize_controller': 'ca_tuner.scoring.margins',
     'loop_margins': 'ca_tuner.scoring.margins',
     'loop_tf': 'ca_tuner.scoring.margins',
@@ -61,6 +66,7 @@ _EXPORTS = {
     'margins_at_plants': 'ca_tuner.scoring.margins',
     'margins_of_tf': 'ca_tuner.scoring.margins',
     'pair_members': 'ca_tuner.scoring.closed_loop',
+    'preset_for': 'ca_tuner.scoring.presets',
     'resolve_variable': 'ca_tuner.scoring.cost',
     'simulate_closed_loop': 'ca_tuner.scoring.closed_loop',
     'simulate_scalar': 'ca_tuner.scoring.closed_loop',
@@ -71,8 +77,9 @@ _EXPORTS = {
 
 __all__ = ['BatchCost', 'ClosedLoopResult', 'CostEvaluation', 'CostWeights',
            'DEFAULT_FAILURE_COST', 'MODES', 'MarginLimits', 'Profile', 'aggregate',
-           'linearize_controller', 'loop_margins', 'loop_tf', 'make_cost', 'margin_plants',
-           'margins_at_plants', 'margins_of_tf', 'pair_members', 'resolve_variable',
+           'is_controller_params_file', 'linearize_controller',
+           'loop_margins', 'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants',
+           'margins_of_tf', 'pair_members', 'preset_for', 'resolve_variable',
            'simulate_closed_loop', 'simulate_scalar', 'step_metrics', 'tracking_metrics',
            'trajectory_cost']
 

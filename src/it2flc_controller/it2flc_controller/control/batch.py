@@ -65,6 +65,14 @@ class _MemberColumns(NamedTuple):
     k_pf: np.ndarray
     tau_w: np.ndarray
     piston_area_m2: np.ndarray
+    u_overlap: np.ndarray
+    u_overlap_band: np.ndarray
+    e_rest: np.ndarray
+    e_rest_hyst: np.ndarray
+    k_rest: np.ndarray
+    e_fine: np.ndarray
+    kd_fine: np.ndarray
+    u_breakaway: np.ndarray
 
 
 _FLAG_COLUMNS = ('is_pid', 'has_integral', 'back_calculation', 'derivative_on_measurement')
@@ -201,6 +209,10 @@ class BatchController:
         self._any_fuzzy = not bool(columns.is_pid.all())
         self._any_pid = bool(columns.is_pid.any())
         self._any_integral = bool(columns.has_integral.any())
+        self._any_rest = bool((columns.e_rest > 0.0).any())
+        self._any_fine = bool((columns.kd_fine > 0.0).any())
+        self._any_breakaway = bool((columns.u_breakaway > 0.0).any())
+        self._any_overlap = bool((columns.u_overlap > 0.0).any())
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Reset all members, or those where the boolean ``mask`` (B,) is true."""
@@ -221,6 +233,7 @@ class BatchController:
             self._force_prev = np.zeros(b)
             self._force_hp = np.zeros(b)
             self._integral = np.zeros(b)
+            self._rest = np.zeros(b, dtype=bool)
             self._last = BatchOutput(*(np.zeros(b) if name != 'saturated' else np.zeros(b, bool)
                                        for name in BatchOutput._fields))
             if mask is None:
@@ -228,6 +241,7 @@ class BatchController:
         m = np.asarray(mask, dtype=bool)
         for name in _FILTER_STATES:
             getattr(self, name)[m] = 0.0
+        self._rest[m] = False
         self._t_prev[m] = np.nan
 
     @property
@@ -237,6 +251,14 @@ class BatchController:
             integral: np.ndarray = self._state[self._fast.STATE_INTEGRAL].copy()
             return integral
         return self._integral.copy()
+
+    @property
+    def at_rest(self) -> np.ndarray:
+        """Which members were in the rest zone at their last step, bool (B,)."""
+        if self._fast is not None:
+            rest: np.ndarray = self._state[self._fast.STATE_REST] != 0.0
+            return rest
+        return self._rest.copy()
 
     def step(self, t_s: npt.ArrayLike, r: npt.ArrayLike, y: npt.ArrayLike, p1: npt.ArrayLike,
              p2: npt.ArrayLike) -> BatchOutput:
@@ -318,12 +340,18 @@ class BatchController:
         force_hp = np.where(first, 0.0, col.tau_w / (col.tau_w + dt)
                             * (self._force_hp + force - self._force_prev))
         w = self._integral
+        if self._any_rest:  # rest zone with hysteresis (never where e_rest = 0)
+            ae = np.abs(e)
+            rest = (col.e_rest > 0.0) & np.where(self._rest, ae <= col.e_rest + col.e_rest_hyst,
+                                                 ae < col.e_rest)
+        else:
+            rest = np.zeros(b, dtype=bool)
         if self._any_integral:
             w_new = w + dt * col.ka * col.ki * e
             gain = np.minimum(col.kt * dt, 1.0)
             w_tracked = w_new + gain * (self._last.command - self._last.cmd_unsat)
             w_new = np.where(col.back_calculation, w_tracked, w_new)
-            w = np.where(col.has_integral & ~first, w_new, w)
+            w = np.where(col.has_integral & ~first & ~rest, w_new, w)  # frozen at rest
         w = np.where(col.has_integral, w, 0.0)  # no integral term: PD (Ka Ki = 0) or fuzzy
         if self._any_fuzzy:
             x1 = np.clip(col.kp * e, col.universe_min, col.universe_max)
@@ -341,6 +369,7 @@ class BatchController:
             core = core_fuzzy
         pressure_term = col.k_pf * force_hp
         u = core - pressure_term
+        u = self._compensate(u, e, de, force, rest)
         command = np.clip(u, col.u_min, col.u_max)
         new = BatchOutput(command, u, command != u, e, de, z_l, z_r, pressure_term)
         if hold.any():
@@ -353,6 +382,7 @@ class BatchController:
             self._force_prev = np.where(keep, force, self._force_prev)
             self._force_hp = np.where(keep, force_hp, self._force_hp)
             self._integral = np.where(keep, w, self._integral)
+            self._rest = np.where(keep, rest, self._rest)
         else:
             self._t_prev = t.copy()
             self._y_prev = y.copy()
@@ -361,5 +391,25 @@ class BatchController:
             self._force_prev = force
             self._force_hp = force_hp
             self._integral = np.asarray(w, dtype=float).copy()
+            self._rest = rest
         self._last = new
         return new
+
+    def _compensate(self, u: np.ndarray, e: np.ndarray, de: np.ndarray, force: np.ndarray,
+                    rest: np.ndarray) -> np.ndarray:
+        """Friction and overlap compensation of the normal law ``u`` [V] (module docstring of
+        :mod:`.controller`), the same operations as the scalar controller, member by member."""
+        col = self._columns
+        if self._any_fine:
+            fine = (col.kd_fine > 0.0) & (np.abs(e) < col.e_fine)
+            u = np.where(fine, u + col.kd_fine * de, u)
+        if self._any_breakaway:
+            u = np.where(col.u_breakaway > 0.0, u + col.u_breakaway * np.sign(e), u)
+        if self._any_rest:
+            u = np.where(rest, -(col.k_rest * force), u)
+        if self._any_overlap:
+            band = col.u_overlap_band
+            ramp = np.clip(u / np.where(band > 0.0, band, 1.0), -1.0, 1.0)
+            s = np.where(band > 0.0, ramp, np.sign(u))
+            u = np.where((col.u_overlap > 0.0) & ~rest, u + col.u_overlap * s, u)
+        return u

@@ -22,7 +22,8 @@ from ..errors import FuzzyError
 from ..fuzzy.rules import IT2FLS, N_LEVELS, N_SETS
 from ..fuzzy.sets import GaussianUncertainStd
 
-__all__ = ['ANTIWINDUP_STRATEGIES', 'CHOICES', 'CONTROLLER_TYPES', 'DEFAULT_GAINS',
+__all__ = ['ANTIWINDUP_STRATEGIES', 'CHOICES', 'COMPENSATION_FIELDS', 'CONTROLLER_TYPES',
+           'DEFAULT_GAINS',
            'DERIVATIVE_SOURCES', 'PARAM_RANGES', 'ControllerConfig', 'ParamRange',
            'fls_from_config']
 
@@ -136,7 +137,33 @@ PARAM_RANGES: dict[str, ParamRange] = {
     'k_pf': ParamRange(0.0, 1.0, 'V/N', 'pressure (piston force) feedback gain, 0 = paper'),
     'tau_w': ParamRange(1.0e-4, 100.0, 's', 'washout time constant of the force feedback'),
     'piston_area_m2': ParamRange(1.0e-6, 1.0, 'm^2', 'piston area A for F = A (p1 - p2)'),
+    # friction and overlap compensation (doc/controller.md, 'Friction and overlap
+    # compensation'); every one 0 = off, the controller of the paper
+    'u_overlap': ParamRange(0.0, 5.0, 'V',
+                            'valve overlap inverse: added to |u| (the dead band x_overlap / kv), '
+                            '0 = off'),
+    'u_overlap_band': ParamRange(0.0, 5.0, 'V',
+                                 'smoothing band of the overlap inverse (linear ramp for '
+                                 '|u| < band), 0 = sign step'),
+    'e_rest': ParamRange(0.0, 0.1, 'm',
+                         'in-position band: the rest zone is entered at |e| < e_rest, 0 = off'),
+    'e_rest_hyst': ParamRange(0.0, 0.1, 'm',
+                              'rest zone hysteresis: left at |e| > e_rest + e_rest_hyst'),
+    'k_rest': ParamRange(0.0, 1.0, 'V/N',
+                         'rest zone hold law u = -k_rest A (p1 - p2), without the overlap '
+                         'inverse (vents a loaded piston), 0 = closed valve'),
+    'e_fine': ParamRange(0.0, 1.0, 'm',
+                         'fine zone |e| < e_fine outside the rest zone, where kd_fine acts'),
+    'kd_fine': ParamRange(0.0, 1.0e3, 'V s/m',
+                          'extra damping kd_fine de in the fine zone (stops stick-slip hops)'),
+    'u_breakaway': ParamRange(0.0, 5.0, 'V',
+                              'breakaway feed-forward u_breakaway sign(e) outside the rest zone '
+                              '(needs e_rest > 0)'),
 }
+
+#: The compensation fields (all 0 by default: off); see :class:`ControllerConfig`.
+COMPENSATION_FIELDS = ('u_overlap', 'u_overlap_band', 'e_rest', 'e_rest_hyst', 'k_rest',
+                       'e_fine', 'kd_fine', 'u_breakaway')
 
 #: Allowed values of the string fields.
 CHOICES: dict[str, tuple[str, ...]] = {
@@ -198,6 +225,42 @@ class ControllerConfig:
         Washout time constant of the force feedback [s].
     piston_area_m2 : float
         Piston area A [m^2] (Table 1: 10.6 cm^2).
+    u_overlap : float
+        Valve overlap inverse [V]: ``u + u_overlap s(u)`` with ``s(u) = clip(u /
+        u_overlap_band, -1, 1)`` (``sign(u)`` for a zero band) is sent instead of ``u``, so
+        that a valve whose spool overlap is ``u_overlap`` (``x_overlap / kv``) passes flow for
+        every ``|u| >= u_overlap_band``; not applied to the hold law of the rest zone. 0 (the
+        default) is off.
+    u_overlap_band : float
+        Smoothing band of the overlap inverse [V]: the inverse is exact for ``|u| >=
+        u_overlap_band`` and a linear ramp inside, so noise around 0 V does not switch the
+        spool from one control edge to the other.
+    e_rest : float
+        In-position band [m]: ``|e| < e_rest`` enters the rest zone, where the command is the
+        hold law (``k_rest``) and the PID integral is frozen. 0 (the default) is off.
+    e_rest_hyst : float
+        Hysteresis of the rest zone [m]: it is left when ``|e| > e_rest + e_rest_hyst``, so a
+        piston held anywhere in the band by stiction stays held.
+    k_rest : float
+        Hold law of the rest zone [V/N]: ``u = -k_rest A (p1 - p2)``, sent without the overlap
+        inverse, vents a loaded piston (it enters the band moving, or the seals hold a large
+        force) until ``|k_rest A (p1 - p2)|`` is inside the valve's overlap, and then leaves
+        the valve closed whatever the pressure noise; 0 is the closed valve (0 V).
+    e_fine : float
+        Fine zone [m]: ``|e| < e_fine`` outside the rest zone, where ``kd_fine`` acts.
+    kd_fine : float
+        Extra damping in the fine zone [V s/m]: ``kd_fine de`` is added to the command, so a
+        piston that breaks away from stiction near the target is caught before the Stribeck
+        drop of the friction accelerates it into a slip of millimetres.
+    u_breakaway : float
+        Breakaway feed-forward [V]: ``u_breakaway sign(e)`` is added outside the rest zone, so
+        that the valve passes enough flow (against the null leakage) to reach the breakaway
+        force for every error outside the band. Needs ``e_rest > 0`` (else a relay at
+        ``e = 0``).
+
+    The compensation (:data:`COMPENSATION_FIELDS`, all 0 by default) acts after the normal law
+    (equations in :mod:`.controller` and doc/controller.md, 'Friction and overlap
+    compensation'); with every field 0 the controller is exactly the one without it.
     """
 
     controller_type: str = 'it2'
@@ -224,6 +287,14 @@ class ControllerConfig:
     k_pf: float = 0.0
     tau_w: float = 0.05
     piston_area_m2: float = 10.6e-4
+    u_overlap: float = 0.0
+    u_overlap_band: float = 0.0
+    e_rest: float = 0.0
+    e_rest_hyst: float = 0.0
+    k_rest: float = 0.0
+    e_fine: float = 0.0
+    kd_fine: float = 0.0
+    u_breakaway: float = 0.0
 
     def __post_init__(self) -> None:
         # Fill the per-type gain defaults, normalize (ROS hands over lists and ints), then
@@ -297,6 +368,11 @@ class ControllerConfig:
                     msg = (f'{inp}_sigma_lower[{k}]={a!r} above {inp}_sigma_upper[{k}]={b!r}: '
                            'footprint lower MF above upper MF')
                     raise FuzzyError(msg)
+        if self.u_breakaway > 0.0 and self.e_rest == 0.0:
+            msg = (f'u_breakaway={self.u_breakaway!r} needs an in-position band e_rest > 0 '
+                   f'(got e_rest={self.e_rest!r}): without one the feed-forward is a relay '
+                   'at e = 0')
+            raise FuzzyError(msg)
         for k, (a, b) in enumerate(zip(self.levels_lower, self.levels_upper)):
             if a > b:
                 msg = (f'levels_lower[{k}]={a!r} above levels_upper[{k}]={b!r} '

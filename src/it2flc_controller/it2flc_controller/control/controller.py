@@ -12,8 +12,31 @@ Signal flow of one step (all three ``controller_type`` values share it)::
     'pid': core = Ka (Kp e + Kd de) + w             w: integral term [V], back-calculation
                                                     (none when Ka Ki = 0)
     F  = A (p1 - p2),  F_hp = W(s) F,  W(s) = tau_w s / (tau_w s + 1)   piston force [N]
-    cmd_unsat = core - k_pf F_hp                    [V]
-    command   = clip(cmd_unsat, u_min, u_max)       [V]
+    u  = core - k_pf F_hp                           normal law [V]
+    compensation (every field 0 = off, below)       u -> u_c [V]
+    cmd_unsat = u_c;  command = clip(u_c, u_min, u_max)   [V]
+
+Friction and overlap compensation (doc/controller.md, section 'Friction and overlap
+compensation'; :data:`~.config.COMPENSATION_FIELDS`, all 0 by default, and then ``u_c = u``
+exactly)::
+
+    rest_k = |e| <= e_rest + e_rest_hyst   if rest_{k-1}     rest zone with hysteresis
+             |e| <  e_rest                 otherwise         (never with e_rest = 0)
+    rest:      u_c = -k_rest F                               hold law (0 V for k_rest = 0)
+    otherwise: u = u + kd_fine de   if |e| < e_fine          fine-zone damping
+               u = u + u_breakaway sign(e)                   breakaway feed-forward
+               u_c = u + u_overlap s(u),                     overlap inverse
+               s(u) = clip(u / u_overlap_band, -1, 1)
+               (s = sign(u) for u_overlap_band = 0; u_c = u for u_overlap = 0)
+
+The hold law is sent without the overlap inverse: it acts through the valve's own overlap,
+so it vents a loaded piston (``|k_rest F|`` beyond the dead band) and leaves the valve closed
+once the force is small, however noisy the pressures.
+
+In the rest zone the PID integral is frozen (neither the error nor the back-calculation moves
+it); the filters keep running, so the normal law resumes without a kick. The outputs
+``error_rate``, ``z_lower``, ``z_upper`` and ``pressure_term`` are the normal law's also in the
+rest zone; ``cmd_unsat`` is always ``u_c``.
 
 Input scaling: ``Kp`` is in 1/m (``Kp e`` is in universe units), ``Kd`` in s/m, ``Ka`` in V per
 output unit. The PID baseline uses the same scaling with the linear surface ``z = x1 + x2``
@@ -118,6 +141,14 @@ class ControllerConstants(NamedTuple):
     k_pf: float
     tau_w: float
     piston_area_m2: float
+    u_overlap: float
+    u_overlap_band: float
+    e_rest: float
+    e_rest_hyst: float
+    k_rest: float
+    e_fine: float
+    kd_fine: float
+    u_breakaway: float
 
 
 def controller_constants(config: ControllerConfig) -> ControllerConstants:
@@ -135,7 +166,10 @@ def controller_constants(config: ControllerConfig) -> ControllerConstants:
         derivative_on_measurement=config.derivative_on == 'measurement', tau_d=config.tau_d,
         universe_min=config.universe_min, universe_max=config.universe_max,
         u_min=config.u_min, u_max=config.u_max,
-        k_pf=config.k_pf, tau_w=config.tau_w, piston_area_m2=config.piston_area_m2)
+        k_pf=config.k_pf, tau_w=config.tau_w, piston_area_m2=config.piston_area_m2,
+        u_overlap=config.u_overlap, u_overlap_band=config.u_overlap_band, e_rest=config.e_rest,
+        e_rest_hyst=config.e_rest_hyst, k_rest=config.k_rest, e_fine=config.e_fine,
+        kd_fine=config.kd_fine, u_breakaway=config.u_breakaway)
 
 
 _NAN = math.nan
@@ -177,6 +211,11 @@ class Controller:
         """PID integral state ``w`` [V] (the integral term; 0 without one, ``Ka Ki = 0``)."""
         return self._integral
 
+    @property
+    def at_rest(self) -> bool:
+        """Whether the last step was in the rest zone (``e_rest``; False after a reset)."""
+        return self._rest
+
     def reset(self) -> None:
         """Forget all filter and integrator states and the previous time."""
         self._t_prev: float | None = None
@@ -186,6 +225,7 @@ class Controller:
         self._force_prev = 0.0  # A (p1 - p2) [N]
         self._force_hp = 0.0  # washout output F_hp [N]
         self._integral = 0.0  # PID integral term w [V]
+        self._rest = False  # in the rest zone (e_rest) at the last step
         self._last: StepOutput | None = None
 
     def set_config(self, config: ControllerConfig) -> None:
@@ -234,6 +274,9 @@ class Controller:
         e = r - y
         force = c.piston_area_m2 * (p1 - p2)
         w = self._integral
+        rest = False  # rest zone with hysteresis (off for e_rest = 0)
+        if c.e_rest > 0.0:
+            rest = abs(e) <= c.e_rest + c.e_rest_hyst if self._rest else abs(e) < c.e_rest
         if t_prev is None:
             de = 0.0
             force_hp = 0.0
@@ -250,7 +293,7 @@ class Controller:
                 ds = e - (self._r_prev - self._y_prev)
             de = (c.tau_d * self._error_rate + ds) / (c.tau_d + dt)
             force_hp = c.tau_w / (c.tau_w + dt) * (self._force_hp + force - self._force_prev)
-            if c.has_integral:
+            if c.has_integral and not rest:  # frozen in the rest zone
                 w = w + dt * c.ka * c.ki * e
                 if c.back_calculation:
                     last: StepOutput = self._last  # type: ignore[assignment]
@@ -272,6 +315,24 @@ class Controller:
             core = c.ka * (0.5 * (z_l + z_r))
         pressure_term = c.k_pf * force_hp
         u = core - pressure_term
+        if rest:
+            u = -(c.k_rest * force)
+        else:
+            if c.kd_fine > 0.0 and abs(e) < c.e_fine:
+                u = u + c.kd_fine * de
+            if c.u_breakaway > 0.0:
+                if e > 0.0:
+                    u = u + c.u_breakaway
+                elif e < 0.0:
+                    u = u - c.u_breakaway
+        if c.u_overlap > 0.0 and not rest:  # the hold law acts through the valve's overlap
+            band = c.u_overlap_band
+            if band > 0.0:
+                s = u / band
+                s = -1.0 if s < -1.0 else (1.0 if s > 1.0 else s)
+            else:
+                s = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
+            u = u + c.u_overlap * s
         command = c.u_min if u < c.u_min else (c.u_max if u > c.u_max else u)
         out = StepOutput(command, u, command != u, e, de, z_l, z_r, pressure_term)
         self._t_prev = t_s
@@ -281,5 +342,6 @@ class Controller:
         self._force_prev = force
         self._force_hp = force_hp
         self._integral = w
+        self._rest = rest
         self._last = out
         return out

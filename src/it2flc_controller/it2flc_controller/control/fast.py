@@ -7,8 +7,9 @@ in the same order of floating-point operations as the reference engine: the fuzz
 scalar controller runs as Python; the numpy twin is
 :func:`~it2flc_controller.fuzzy.compiled.compiled_eval_batch`), then PD/PID, back-calculation
 anti-windup (only for members with an integral state, ``Ka Ki != 0``; a PD's ``w`` stays
-exactly 0) and the pressure-feedback washout. The two engines differ only where the compiled
-``exp`` and ``numpy.exp`` round differently (relative 1e-15 on the command, 1e-12 in the tests).
+exactly 0), the pressure-feedback washout and the friction and overlap compensation. The two
+engines differ only where the compiled ``exp`` and ``numpy.exp`` round differently (relative
+1e-15 on the command, 1e-12 in the tests).
 
 This module is the controller core's fast path, not a second controller: the constants come
 from :func:`~it2flc_controller.control.controller.controller_constants`
@@ -19,15 +20,17 @@ Array layouts (all float64 C-contiguous unless noted; ``B`` members; row indices
 ``IN_*``, ``MEMBER_*``, ``STATE_*`` and ``OUT_*`` constants below):
 
 * ``inp`` (5, B): rows ``t_s`` [s], ``r`` [m], ``y`` [m], ``p1`` [Pa], ``p2`` [Pa];
-* ``members`` (16, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
+* ``members`` (24, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
   u_max, k_pf, tau_w, piston_area_m2, is_pid, back_calculation, derivative_on_measurement``
-  (the last three 0/1);
+  (these three 0/1), then the compensation ``u_overlap, u_overlap_band, e_rest, e_rest_hyst,
+  k_rest, e_fine, kd_fine, u_breakaway``;
 * ``level_tables`` (B, 28): row ``b`` is member ``b``'s
   :func:`~it2flc_controller.fuzzy.compiled.level_table`;
 * ``order_lower``, ``order_upper`` (B, 5) intp: level index of each sorted position;
-* ``state`` (16, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
-  has_prev`` and the last output ``command, cmd_unsat, saturated, error, error_rate,
-  z_lower, z_upper, pressure_term`` (``has_prev = 0`` after a reset: no ``dt`` yet);
+* ``state`` (17, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
+  has_prev, rest`` and the last output ``command, cmd_unsat, saturated, error, error_rate,
+  z_lower, z_upper, pressure_term`` (``has_prev = 0`` after a reset: no ``dt`` yet; ``rest``
+  1 in the rest zone);
 * ``out`` (7, B) and ``out_saturated`` (B,) bool: the step's output, rows as the last output
   in ``state`` without ``saturated``.
 
@@ -59,16 +62,18 @@ N_IN = 5
 (MEMBER_KP, MEMBER_KD, MEMBER_KA, MEMBER_KI, MEMBER_KT, MEMBER_TAU_D, MEMBER_UNIVERSE_MIN,
  MEMBER_UNIVERSE_MAX, MEMBER_U_MIN, MEMBER_U_MAX, MEMBER_K_PF, MEMBER_TAU_W,
  MEMBER_PISTON_AREA, MEMBER_IS_PID, MEMBER_BACK_CALCULATION,
- MEMBER_DERIVATIVE_ON_MEASUREMENT) = range(16)
-N_MEMBER = 16
+ MEMBER_DERIVATIVE_ON_MEASUREMENT, MEMBER_U_OVERLAP, MEMBER_U_OVERLAP_BAND, MEMBER_E_REST,
+ MEMBER_E_REST_HYST, MEMBER_K_REST, MEMBER_E_FINE, MEMBER_KD_FINE,
+ MEMBER_U_BREAKAWAY) = range(24)
+N_MEMBER = 24
 # rows of ``state``: filter and integrator states, then the last output
 (STATE_T_PREV, STATE_Y_PREV, STATE_R_PREV, STATE_ERROR_RATE, STATE_FORCE, STATE_FORCE_HP,
- STATE_INTEGRAL, STATE_HAS_PREV) = range(8)
-STATE_LAST = 8  # first row of the last output; rows below it are reset
+ STATE_INTEGRAL, STATE_HAS_PREV, STATE_REST) = range(9)
+STATE_LAST = 9  # first row of the last output; rows below it are reset
 (STATE_LAST_COMMAND, STATE_LAST_CMD_UNSAT, STATE_LAST_SATURATED, STATE_LAST_ERROR,
  STATE_LAST_ERROR_RATE, STATE_LAST_Z_LOWER, STATE_LAST_Z_UPPER,
  STATE_LAST_PRESSURE_TERM) = range(STATE_LAST, STATE_LAST + 8)
-N_STATE = 16
+N_STATE = 17
 # rows of ``out``
 (OUT_COMMAND, OUT_CMD_UNSAT, OUT_ERROR, OUT_ERROR_RATE, OUT_Z_LOWER, OUT_Z_UPPER,
  OUT_PRESSURE_TERM) = range(7)
@@ -109,7 +114,9 @@ def pack_constants(configs: Sequence[ControllerConfig]) -> FastConstants:
     members = np.ascontiguousarray(np.array(
         [[k.kp, k.kd, k.ka, k.ki, k.kt, k.tau_d, k.universe_min, k.universe_max, k.u_min,
           k.u_max, k.k_pf, k.tau_w, k.piston_area_m2, float(k.is_pid),
-          float(k.back_calculation), float(k.derivative_on_measurement)] for k in constants],
+          float(k.back_calculation), float(k.derivative_on_measurement), k.u_overlap,
+          k.u_overlap_band, k.e_rest, k.e_rest_hyst, k.k_rest, k.e_fine, k.kd_fine,
+          k.u_breakaway] for k in constants],
         dtype=np.float64).T)
     level_tables = np.array([k.level_tables[0] for k in constants], dtype=np.float64)
     order_lower = np.array([k.fls.order_lower for k in constants], dtype=np.intp)
@@ -180,6 +187,13 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         # an integral state only with a nonzero integral gain Ka Ki (a PD has none)
         has_integral = is_pid and ka * members[MEMBER_KI, b] != 0.0
         w = state[STATE_INTEGRAL, b] if has_integral else 0.0
+        e_rest = members[MEMBER_E_REST, b]
+        rest = False  # rest zone with hysteresis (off for e_rest = 0)
+        if e_rest > 0.0:
+            if state[STATE_REST, b] != 0.0:
+                rest = abs(e) <= e_rest + members[MEMBER_E_REST_HYST, b]
+            else:
+                rest = abs(e) < e_rest
         if first:
             de = 0.0
             force_hp = 0.0
@@ -191,7 +205,7 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
             de = (tau_d * state[STATE_ERROR_RATE, b] + ds) / (tau_d + dt)
             force_hp = tau_w / (tau_w + dt) * (state[STATE_FORCE_HP, b] + force
                                                - state[STATE_FORCE, b])
-            if has_integral:
+            if has_integral and not rest:  # frozen in the rest zone
                 w = w + dt * ka * members[MEMBER_KI, b] * e
                 if members[MEMBER_BACK_CALCULATION, b] != 0.0:
                     gain = min(members[MEMBER_KT, b] * dt, 1.0)
@@ -211,6 +225,26 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
             core = ka * (0.5 * (z_l + z_r))
         pressure_term = members[MEMBER_K_PF, b] * force_hp
         u = core - pressure_term
+        if rest:
+            u = -(members[MEMBER_K_REST, b] * force)
+        else:
+            kd_fine = members[MEMBER_KD_FINE, b]
+            if kd_fine > 0.0 and abs(e) < members[MEMBER_E_FINE, b]:
+                u = u + kd_fine * de
+            u_breakaway = members[MEMBER_U_BREAKAWAY, b]
+            if u_breakaway > 0.0:
+                if e > 0.0:
+                    u = u + u_breakaway
+                elif e < 0.0:
+                    u = u - u_breakaway
+        u_overlap = members[MEMBER_U_OVERLAP, b]
+        if u_overlap > 0.0 and not rest:  # the hold law acts through the valve's overlap
+            band = members[MEMBER_U_OVERLAP_BAND, b]
+            if band > 0.0:
+                ramp = min(max(u / band, -1.0), 1.0)
+            else:
+                ramp = 1.0 if u > 0.0 else (-1.0 if u < 0.0 else 0.0)
+            u = u + u_overlap * ramp
         command = min(max(u, members[MEMBER_U_MIN, b]), members[MEMBER_U_MAX, b])
         saturated = command != u
         out[OUT_COMMAND, b] = command
@@ -229,6 +263,7 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         state[STATE_FORCE_HP, b] = force_hp
         state[STATE_INTEGRAL, b] = w
         state[STATE_HAS_PREV, b] = 1.0
+        state[STATE_REST, b] = 1.0 if rest else 0.0
         state[STATE_LAST_COMMAND, b] = command
         state[STATE_LAST_CMD_UNSAT, b] = u
         state[STATE_LAST_SATURATED, b] = 1.0 if saturated else 0.0

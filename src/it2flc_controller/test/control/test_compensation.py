@@ -1,0 +1,245 @@
+"""Friction and overlap compensation: config, analytic cases, scalar = reference = fast."""
+
+import math
+
+import numpy as np
+import pytest
+
+from it2flc_controller import (
+    COMPENSATION_FIELDS,
+    PARAM_RANGES,
+    BatchController,
+    Controller,
+    ControllerConfig,
+)
+from it2flc_controller.errors import FuzzyError
+
+P0 = 3.7e5
+DT = 1e-3
+A = 10.6e-4  # default piston_area_m2
+
+
+def pd(**changes):
+    """A PD (ka = 1, kd = 0): the normal law is exactly kp e."""
+    return ControllerConfig(controller_type='pid', kp=20.0, kd=0.0, ka=1.0, **changes)
+
+
+def dead_band(u, u_overlap):
+    """The valve's overlap as seen on the command: no flow for |u| <= u_overlap [V]."""
+    return math.copysign(max(abs(u) - u_overlap, 0.0), u)
+
+
+# ------------------------------------------------------------------------------- config
+def test_compensation_fields_off_by_default_and_described():
+    """Every compensation field defaults to 0 and has a range with a unit and a description."""
+    cfg = ControllerConfig()
+    for name in COMPENSATION_FIELDS:
+        assert getattr(cfg, name) == 0.0, name
+        rng = PARAM_RANGES[name]
+        assert rng.min == 0.0 < rng.max and rng.unit and rng.description, name
+    assert set(COMPENSATION_FIELDS) <= set(cfg.to_params())
+
+
+@pytest.mark.parametrize(('changes', 'match'), [
+    (dict(u_overlap=-0.1), r'u_overlap=-0\.1 is outside \[0\.0, 5\.0\] V'),
+    (dict(e_rest=0.5), r'e_rest=0\.5 is outside \[0\.0, 0\.1\] m'),
+    (dict(kd_fine=math.nan), r'kd_fine=nan is not finite'),
+    (dict(k_rest=True), r'k_rest=True is not a number'),
+    (dict(u_breakaway=0.01), r'u_breakaway=0\.01 needs an in-position band e_rest > 0'),
+])
+def test_compensation_fields_validated(changes, match):
+    """Bad values raise FuzzyError naming the field and the value."""
+    with pytest.raises(FuzzyError, match=match):
+        ControllerConfig(**changes)
+
+
+def test_compensation_config_round_trips():
+    """to_params/from_params keep the fields (ints from ROS are accepted)."""
+    cfg = ControllerConfig(u_overlap=0.2, u_overlap_band=0.002, e_rest=5e-5, e_rest_hyst=2e-5,
+                           k_rest=0.004, e_fine=2e-3, kd_fine=8.0, u_breakaway=0.003)
+    assert ControllerConfig.from_params(cfg.to_params()) == cfg
+    assert ControllerConfig(kd_fine=8).kd_fine == 8.0
+
+
+# --------------------------------------------------------------------- analytic cases
+@pytest.mark.parametrize('band', [0.0, 0.002, 0.05])
+def test_overlap_inverse_exact_outside_the_band(band):
+    """For |u| >= band the command is u + u_overlap sign(u) exactly, and the valve's dead band
+    of the same width gives back u; inside the band a linear ramp through 0."""
+    u_ov = 0.2
+    for e in (-0.3, -0.01, -2.5e-3, 2.5e-3, 0.01, 0.3):  # kp e = -6 .. 6 V, all >= 0.05 V
+        c = Controller(pd(u_overlap=u_ov, u_overlap_band=band))
+        u = 20.0 * e
+        out = c.step(0.0, e, 0.0, P0, P0)
+        assert out.command == min(max(u + math.copysign(u_ov, u), -10.0), 10.0)
+        if abs(u) + u_ov < 10.0:
+            assert out.cmd_unsat == u + math.copysign(u_ov, u)
+            assert dead_band(out.command, u_ov) == pytest.approx(u, abs=1e-15)
+    c = Controller(pd(u_overlap=u_ov, u_overlap_band=band))
+    assert c.step(0.0, 0.0, 0.0, P0, P0).command == 0.0
+    if band > 0.0:
+        e = 0.25 * band / 20.0  # u = band / 4
+        out = Controller(pd(u_overlap=u_ov, u_overlap_band=band)).step(0.0, e, 0.0, P0, P0)
+        assert out.command == pytest.approx(0.25 * band + u_ov * 0.25, rel=1e-14)
+
+
+def test_overlap_inverse_zero_is_off():
+    """u_overlap = 0 leaves the command unchanged bit for bit, whatever the band."""
+    base, comp = Controller(pd()), Controller(pd(u_overlap_band=0.1))
+    for k, e in enumerate(np.linspace(-0.02, 0.02, 41)):
+        assert comp.step(k * DT, e, 0.0, P0, P0) == base.step(k * DT, e, 0.0, P0, P0)
+
+
+def test_rest_zone_holds_zero_volt_with_hysteresis():
+    """|e| < e_rest enters the rest zone (exactly 0 V); it is left only past
+    e_rest + e_rest_hyst; from outside, the hysteresis band does not enter it."""
+    e_rest, hyst = 1e-4, 5e-5
+    c = Controller(pd(u_overlap=0.2, u_overlap_band=0.002, e_rest=e_rest, e_rest_hyst=hyst))
+    errors = [3e-4, 1.2e-4, 0.99e-4, 0.0, -1.4e-4, 1.49e-4, 1.51e-4, 1.2e-4, -0.5e-4, -1.6e-4]
+    rest = [False, False, True, True, True, True, False, False, True, False]
+    for k, (e, at_rest) in enumerate(zip(errors, rest, strict=True)):
+        out = c.step(k * DT, e, 0.0, P0, P0)
+        assert c.at_rest is at_rest, (k, e)
+        if at_rest:
+            assert out.command == 0.0 and out.cmd_unsat == 0.0 and not out.saturated
+        else:
+            assert out.command != 0.0 and math.copysign(1.0, out.command) == math.copysign(1.0, e)
+    c.reset()
+    assert not c.at_rest
+
+
+def test_rest_zone_hold_law_unloads_the_piston():
+    """With k_rest > 0 the hold command is -k_rest A (p1 - p2), without the overlap inverse
+    (so a small, noisy force leaves it inside the valve's overlap)."""
+    c = Controller(pd(e_rest=1e-4, k_rest=0.01, u_overlap=0.2, u_overlap_band=0.001))
+    for k, dp in enumerate((4.0e4, -4.0e4, 300.0, -300.0, 0.0)):
+        out = c.step(k * DT, 0.0, 0.0, P0 + dp, P0)
+        assert c.at_rest and out.command == -(0.01 * (A * dp)) and out.cmd_unsat == out.command
+    assert abs(-(0.01 * (A * 4.0e4))) > 0.2 > abs(-(0.01 * (A * 300.0)))
+
+
+def test_rest_zone_freezes_the_pid_integral():
+    """Inside the rest zone the integral neither integrates nor tracks; outside it does."""
+    c = Controller(pd(ki=50.0, e_rest=1e-4, e_rest_hyst=1e-4))
+    c.step(0.0, 0.01, 0.0, P0, P0)
+    c.step(DT, 0.01, 0.0, P0, P0)
+    w = c.integral
+    assert w > 0.0
+    for k in range(2, 50):
+        c.step(k * DT, 0.0, 0.5e-4 * math.sin(k), P0, P0)
+        assert c.at_rest and c.integral == w
+    c.step(50 * DT, 1e-3, 0.0, P0, P0)
+    assert not c.at_rest and c.integral > w
+
+
+def test_fine_zone_damping_and_breakaway_feed_forward():
+    """kd_fine de is added only for |e| < e_fine; u_breakaway sign(e) outside the rest zone."""
+    cfg = pd(e_fine=2e-3, kd_fine=5.0)
+    base = Controller(pd())
+    fine = Controller(cfg)
+    for k, y in enumerate((0.0, 1e-5, 3e-5)):  # moving towards r = 1 mm: de > 0
+        b = base.step(k * DT, 1e-3, y, P0, P0)
+        f = fine.step(k * DT, 1e-3, y, P0, P0)
+        assert f.command == b.command + 5.0 * b.error_rate
+    far_b, far_f = Controller(pd()), Controller(cfg)
+    for k, y in enumerate((0.0, 1e-5)):  # error 10 mm: outside the fine zone
+        assert far_f.step(k * DT, 0.01, y, P0, P0) == far_b.step(k * DT, 0.01, y, P0, P0)
+    c = Controller(pd(e_rest=1e-4, u_breakaway=0.01))
+    assert c.step(0.0, 1e-3, 0.0, P0, P0).command == 20.0 * 1e-3 + 0.01
+    assert c.step(DT, -1e-3, -1e-3 + 0.5e-4, P0, P0).command == 0.0  # at rest: no feed-forward
+    assert c.step(2 * DT, -1e-3, 0.0, P0, P0).command == pytest.approx(-0.02 - 0.01, rel=1e-14)
+
+
+def test_compensation_off_is_bit_for_bit_for_every_type():
+    """Fields that cannot act (u_overlap 0, e_rest 0, e_fine 0) leave every output equal."""
+    rng = np.random.default_rng(3)
+    idle = dict(u_overlap_band=0.01, e_rest_hyst=1e-3, k_rest=0.1, kd_fine=3.0)
+    for kind in ('it2', 't1', 'pid'):
+        base = Controller(ControllerConfig(controller_type=kind, ki=5.0, k_pf=0.002))
+        comp = Controller(ControllerConfig(controller_type=kind, ki=5.0, k_pf=0.002, **idle))
+        y = 0.0
+        for k in range(300):
+            p1, p2 = P0 + rng.normal(0, 2e4), P0
+            a = base.step(k * DT, 0.05, y, p1, p2)
+            assert comp.step(k * DT, 0.05, y, p1, p2) == a
+            y += DT * 0.3 * a.command
+
+
+# ----------------------------------------------------------- equality of the engines
+def compensated_configs(n, rng):
+    """Every type with random compensation (some fields off), gains and integral."""
+    cfgs = []
+    for i in range(n):
+        e_rest = 0.0 if i % 7 == 3 else rng.uniform(1e-4, 2e-3)
+        cfgs.append(ControllerConfig(
+            controller_type=('it2', 't1', 'pid')[i % 3], ki=rng.uniform(0, 20) if i % 2 else 0.0,
+            k_pf=rng.uniform(0, 0.01) if i % 4 else 0.0,
+            derivative_on='error' if i % 5 == 0 else 'measurement',
+            u_overlap=0.0 if i % 6 == 1 else rng.uniform(0.0, 0.3),
+            u_overlap_band=0.0 if i % 5 == 2 else rng.uniform(0.0, 0.05),
+            e_rest=e_rest, e_rest_hyst=rng.uniform(0, 1e-3),
+            k_rest=0.0 if i % 3 == 1 else rng.uniform(0, 0.02),
+            e_fine=rng.uniform(0, 5e-3), kd_fine=0.0 if i % 4 == 2 else rng.uniform(0, 5),
+            u_breakaway=0.0 if e_rest == 0.0 else rng.uniform(0, 0.01)))
+    return cfgs
+
+
+def drive_all(cfgs, n_steps, rng, hold_prob=0.05):
+    """Scalar controllers and both engines on one random sequence (an integrating plant
+    driven by the fast engine's command, setpoint jumps, noisy pressures, some dt == 0)."""
+    n = len(cfgs)
+    fast = BatchController(cfgs, engine='fast')
+    ref = BatchController(cfgs, engine='reference')
+    scalar = [Controller(c) for c in cfgs]
+    t = np.zeros(n)
+    y = np.zeros(n)
+    r = np.full(n, 5e-3)
+    for k in range(n_steps):
+        if k:
+            t = t + np.where(rng.random(n) < hold_prob, 0.0, DT)
+        r = np.where(rng.random(n) < 0.004, rng.uniform(-5e-3, 5e-3, n), r)
+        p1 = P0 + rng.normal(0.0, 2e4, n)
+        p2 = np.full(n, P0)
+        fo = fast.step(t, r, y, p1, p2)
+        ro = ref.step(t, r, y, p1, p2)
+        so = [c.step(t[i], r[i], y[i], p1[i], p2[i]) for i, c in enumerate(scalar)]
+        yield k, fo, ro, so, (fast, ref, scalar)
+        y = y + DT * 0.3 * fo.command + rng.normal(0.0, 2e-6, n)
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_compensation_scalar_reference_fast_equal(seed):
+    """Every output equal to 1e-12 (scalar, numpy reference, numba), the rest flags and the
+    integrals equal; the sequence enters and leaves the rest zone many times."""
+    pytest.importorskip('numba')
+    rng = np.random.default_rng(seed)
+    cfgs = compensated_configs(30, rng)
+    transitions = 0
+    prev = np.zeros(len(cfgs), dtype=bool)
+    for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng):
+        for f in fo._fields:
+            a, b = getattr(fo, f), getattr(ro, f)
+            c = np.array([getattr(o, f) for o in so], dtype=a.dtype)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
+            np.testing.assert_allclose(b, c, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
+        rest = fast.at_rest
+        np.testing.assert_array_equal(rest, ref.at_rest, err_msg=f'k={k}')
+        np.testing.assert_array_equal(rest, [c.at_rest for c in scalar], err_msg=f'k={k}')
+        transitions += int((rest != prev).sum())
+        prev = rest
+    np.testing.assert_allclose(fast.integral, ref.integral, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(ref.integral, [c.integral for c in scalar], rtol=1e-12,
+                               atol=1e-13)
+    assert transitions > 50
+
+
+def test_compensation_reset_mask_clears_the_rest_flag():
+    """reset(mask) leaves the rest zone for the masked members only (both engines)."""
+    pytest.importorskip('numba')
+    cfg = pd(e_rest=1e-3)
+    for engine in ('fast', 'reference'):
+        b = BatchController(cfg, n=2, engine=engine)
+        b.step(0.0, 0.0, np.zeros(2), P0, P0)
+        assert b.at_rest.tolist() == [True, True]
+        b.reset(np.array([True, False]))
+        assert b.at_rest.tolist() == [False, True]
