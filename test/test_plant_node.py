@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from pneu_msgs.msg import ActuatorState, ValveCommand
 from pneu_msgs.srv import Reset
+from pneu_plant_sim.driver.axis import SimAxis
+from pneu_plant_sim.driver.config import SimConfig, parameter_table
 from pneu_plant_sim.integrate import PlantStepper
 from pneu_plant_sim.model import initial_state
 from pneu_plant_sim.params import PlantParams
 
 DT_NS = 1_000_000
+PRESET = (Path(__file__).resolve().parents[1] / 'src' / 'pneu_plant_sim' / 'config'
+          / 'realistic_32mm_delays.yaml')  # every plant effect, the delays too
 
 
 def script(k: int, k0: int) -> float:
@@ -73,6 +79,70 @@ def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
                                    err_msg=f'state {k}')
     moved = max(abs(states[k][0] - 0.02) for k in range(k0, n_steps + 1))
     assert moved > 1e-3, 'the scripted commands did not move the piston'
+
+
+def _flatten(tree: dict, prefix: str = '') -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            out[f'{prefix}{key}'] = value
+    return out
+
+
+def test_realistic_preset_in_lockstep_equals_the_core_axis(spawn, probe) -> None:
+    """plant_sim starts with the realistic preset (friction, valve effects, a sagging supply,
+    sensor noise, command and measurement delays) and its published states, the supply
+    pressure included, equal the ROS-free SimAxis of the same parameters fed the same
+    commands: the delays and the reservoir of the node are those of the core."""
+    spawn.start('pneu_plant_sim', 'plant_sim',
+                ['--ros-args', '--params-file', str(PRESET), '-p', 'clock_mode:=lockstep',
+                 '-p', 'lockstep_timeout_s:=30.0'], label='plant')
+    node = probe.node
+    states: dict[int, np.ndarray] = {}
+    pub = node.create_publisher(ValveCommand, 'valve_command', 10)
+    start: list[int] = []
+    flagged: list[int] = []
+
+    def on_state(msg: ActuatorState) -> None:
+        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // DT_NS
+        states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
+                              msg.spool_position, msg.supply_pressure])
+        if msg.status & ActuatorState.STATUS_UNCOMMANDED:
+            flagged.append(k)
+        elif not start and pub.get_subscription_count() > 0:
+            start.append(k + 5)
+        cmd = ValveCommand(voltage=1.9 * script(k, start[0]) if start else 0.0)
+        cmd.header = msg.header
+        pub.publish(cmd)
+
+    node.create_subscription(ActuatorState, 'state', on_state, QoSProfile(depth=100))
+    probe.wait_until(lambda: bool(start), 30.0, 'the plant to match the command publisher')
+    k0 = start[0]
+    n_steps = k0 + 300
+    probe.wait_until(lambda: max(states, default=0) >= n_steps, 60.0, f'{n_steps} states')
+    assert not [k for k in flagged if k >= k0], 'lockstep advanced without our command'
+    given = _flatten(yaml.safe_load(PRESET.read_text())['plant_sim']['ros__parameters'])
+    values = {name: default for name, default, _, _ in parameter_table()}
+    cfg = SimConfig.from_values({**values, **given, 'clock_mode': 'lockstep',
+                                 'lockstep_timeout_s': 30.0})
+    assert cfg.command_delay_steps > 0 and cfg.measurement_delay_steps > 0
+    assert cfg.params.supply and cfg.sensor.noisy
+    axis = SimAxis(cfg)
+    expected = {}
+    for k in range(n_steps + 1):
+        s = axis.sample()
+        expected[k] = np.append(s.state, s.supply_pressure)
+        axis.watchdog.offer(1.9 * script(k, k0), axis.t_ns)
+        axis.step(axis.t_ns)
+    for k in range(k0, n_steps + 1):
+        assert k in states, f'state {k} missing'
+        np.testing.assert_allclose(states[k], expected[k], rtol=1e-12, atol=1e-12,
+                                   err_msg=f'state {k}')
+    sag = cfg.params.Ps - min(states[k][5] for k in range(k0, n_steps + 1))
+    assert sag > 1e3, 'the supply did not sag under the scripted moves'
+    assert 'refused' not in spawn.log('plant')
 
 
 def test_watchdog_and_refused_commands_close_the_valve(spawn, probe) -> None:

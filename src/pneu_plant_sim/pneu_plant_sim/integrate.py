@@ -20,6 +20,12 @@ stays positive there (no sign-alternating chatter). :func:`choose_substeps` take
 every Table 1 corner this gives ``n = 14`` substeps per 1 ms period (``h = 71.4 us``); the test
 suite shows the error against a 10x finer reference.
 
+States have 5 columns, or 6 with the supply reservoir (``supply_volume > 0``; its pressure is
+the sixth, :data:`pneu_plant_sim.model.PR`): :func:`pneu_plant_sim.model.state_size`. The
+stepping functions return the states in the columns of the model of their parameters;
+:func:`step_batch` and :func:`step_batch_numpy` refuse 5-column states of a batch with a
+reservoir (its pressure would be lost between the periods).
+
 Two implementations: a pure numpy batched path (:func:`step_batch_numpy`, the reference built
 on :func:`pneu_plant_sim.model.rhs`) and the compiled path (:func:`step_batch`,
 :class:`PlantStepper`, :func:`simulate` with ``fast=True``) on the kernels of
@@ -39,12 +45,16 @@ from .errors import PlantError
 from .kernels import advance_one, simulate_kernel, step_batch_kernel
 from .model import (
     N_STATE,
+    N_STATE_SUPPLY,
+    PR,
+    as_state,
     flow_stiffness_bound,
     friction_mode,
     friction_stiffness_bound,
     initial_state,
     project,
     rhs,
+    state_size,
     stick,
 )
 from .params import ParamArrays, PlantParams, stack
@@ -117,8 +127,9 @@ class PlantStepper:
     Parameters
     ----------
     params : PlantParams
-    x0 : array_like, shape (5,), optional
-        Initial state (default :func:`pneu_plant_sim.model.initial_state`).
+    x0 : array_like, shape (5,) or (6,), optional
+        Initial state (default :func:`pneu_plant_sim.model.initial_state`); a 5-column state
+        of a plant with the supply reservoir has it charged to ``Ps``.
     dt : float
         Control period [s] (default 1 ms).
     substeps : int, optional
@@ -145,7 +156,9 @@ class PlantStepper:
         self._n = int(n)
         self._h = self._dt / self._n
         self._constants = stack(params).derived_t
-        self._s = np.empty(N_STATE)
+        self._size = state_size(params)
+        # the kernels' six states; the sixth, the reservoir pressure, is Ps with ideal supply
+        self._s = np.empty(N_STATE_SUPPLY)
         self._t = 0.0
         self._steps = 0
         self.reset(x0)
@@ -167,8 +180,13 @@ class PlantStepper:
 
     @property
     def state(self) -> np.ndarray:
-        """Copy of the current state (5,)."""
-        return self._s.copy()
+        """Copy of the current state: (5,), or (6,) with the supply reservoir."""
+        return self._s[:self._size].copy()
+
+    @property
+    def supply_pressure(self) -> float:
+        """Pressure at the valve's supply port [Pa abs]: the reservoir pressure, or ``Ps``."""
+        return float(self._s[PR])
 
     @property
     def t(self) -> float:
@@ -176,28 +194,32 @@ class PlantStepper:
         return self._steps * self._dt + self._t
 
     def reset(self, x0: np.ndarray | None = None, t: float = 0.0) -> np.ndarray:
-        """Set the state (default: at rest at ``x_init``, chambers at P0) and time [s]."""
+        """Set the state (default: at rest at ``x_init``, chambers at P0, a reservoir charged
+        to ``Ps``) and time [s]; ``x0`` may have 5 or 6 columns (:func:`~pneu_plant_sim.
+        model.as_state`). Returns the state (:attr:`state`)."""
         if x0 is None:
             s = initial_state(self._params)
         else:
             s = np.asarray(x0, dtype=np.float64)
-            if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
-                raise PlantError(f'x0 must be 5 finite numbers, got {x0!r}')
-            s = project(s, self._params)
+            if s.shape not in ((N_STATE,), (N_STATE_SUPPLY,)) or not np.all(np.isfinite(s)):
+                raise PlantError(f'x0 must be 5 finite numbers, got {x0!r} (6 with the supply '
+                                 'reservoir)')
+            s = project(as_state(s, self._params), self._params)
         if not isinstance(t, (int, float)) or not math.isfinite(t):
             raise PlantError(f't = {t!r} [s] must be finite')
-        self._s[:] = s
+        self._s[:N_STATE] = s[:N_STATE]
+        self._s[PR] = s[PR] if s.shape[0] == N_STATE_SUPPLY else self._params.Ps
         self._t = float(t)
         self._steps = 0
-        return self._s.copy()
+        return self.state
 
     def step(self, u_volts: float, fd_newtons: float = 0.0) -> np.ndarray:
         """Advance one control period with ``u_volts`` [V] and ``fd_newtons`` [N] held.
 
         Returns
         -------
-        ndarray, shape (5,)
-            The state at the end of the period (a copy).
+        ndarray, shape (5,) or (6,)
+            The state at the end of the period (a copy, :attr:`state`).
         """
         u = float(u_volts)
         fd = float(fd_newtons)
@@ -205,7 +227,7 @@ class PlantStepper:
             raise PlantError(f'inputs must be finite, got u={u_volts!r}, fd={fd_newtons!r}')
         advance_one(self._s, u, fd, self._constants, self._h, self._n)
         self._steps += 1
-        return self._s.copy()
+        return self._s[:self._size].copy()
 
 
 def step_batch(x: np.ndarray, u: np.ndarray, fd: np.ndarray, params: ParamArrays,
@@ -213,13 +235,14 @@ def step_batch(x: np.ndarray, u: np.ndarray, fd: np.ndarray, params: ParamArrays
                out: np.ndarray | None = None) -> np.ndarray:
     """Advance B trajectories by one control period (numba; the tuner's closed-loop path).
 
-    No argument checks beyond what numba enforces (hot path): ``x`` float64 C-contiguous
-    (B, 5), ``u`` and ``fd`` float64 (B,), ``params`` a :class:`ParamArrays` of size B, finite
+    No argument checks beyond what numba enforces (hot path) but one: ``x`` float64
+    C-contiguous (B, 5), or (B, 6) with the supply reservoir (required when ``params`` has
+    one), ``u`` and ``fd`` float64 (B,), ``params`` a :class:`ParamArrays` of size B, finite
     inputs. Choose ``substeps`` once with :func:`choose_substeps`.
 
     Parameters
     ----------
-    x : ndarray (B, 5)
+    x : ndarray (B, 5) or (B, 6)
         States at the start of the period.
     u : ndarray (B,)
         Valve voltages [V] held over the period (saturated to +-u_max).
@@ -230,14 +253,22 @@ def step_batch(x: np.ndarray, u: np.ndarray, fd: np.ndarray, params: ParamArrays
         Control period [s].
     substeps : int
         RK4 substeps per period.
-    out : ndarray (B, 5), optional
+    out : ndarray, shape of ``x``, optional
         Output buffer; may be ``x`` itself (in-place update).
 
     Returns
     -------
-    ndarray (B, 5)
+    ndarray, shape of ``x``
         ``out``.
+
+    Raises
+    ------
+    PlantError
+        5-column states of a batch with a supply reservoir.
     """
+    if params.supply and x.shape[1] != N_STATE_SUPPLY:
+        raise PlantError(f'states of shape {x.shape!r}: a batch with a supply reservoir '
+                         '(supply_volume > 0) needs 6 columns (model.as_state)')
     if out is None:
         out = np.empty_like(x)
     step_batch_kernel(x, u, fd, params.derived_t, dt / substeps, substeps, out)
@@ -254,6 +285,9 @@ def step_batch_numpy(x: np.ndarray, u: np.ndarray | float, fd: np.ndarray | floa
     _check_dt(dt)
     _check_substeps(substeps)
     s = np.asarray(x, dtype=np.float64)
+    if params.supply and s.shape[-1] != N_STATE_SUPPLY:
+        raise PlantError(f'states of shape {s.shape!r}: a batch with a supply reservoir '
+                         '(supply_volume > 0) needs 6 columns (model.as_state)')
     h = dt / substeps
     u_arr = np.nan_to_num(np.asarray(u, dtype=np.float64))
     fd_arr = np.nan_to_num(np.asarray(fd, dtype=np.float64))
@@ -286,8 +320,9 @@ def simulate(params_or_batch: ParamsInput, u: np.ndarray | float, dt: float = DT
         Control period [s].
     t_end : float, optional
         Duration [s]; ``N = round(t_end / dt)`` periods (``u`` must then have at least N).
-    x0 : ndarray, shape (5,) or (B, 5), optional
-        Initial state(s) (default: :func:`pneu_plant_sim.model.initial_state`).
+    x0 : ndarray, shape (5,) or (B, 5), or 6 columns, optional
+        Initial state(s) (default: :func:`pneu_plant_sim.model.initial_state`); converted to
+        the columns of the model (:func:`pneu_plant_sim.model.as_state`).
     disturbance : Disturbance, optional
         Step force, sampled at the start of each period.
     fast : bool
@@ -299,8 +334,9 @@ def simulate(params_or_batch: ParamsInput, u: np.ndarray | float, dt: float = DT
     -------
     t : ndarray (N + 1,)
         Times [s].
-    X : ndarray (N + 1, 5), or (B, N + 1, 5) for a batch
-        States at the period boundaries.
+    X : ndarray (N + 1, C), or (B, N + 1, C) for a batch
+        States at the period boundaries; C = 5, or 6 if a set has the supply reservoir
+        (:func:`pneu_plant_sim.model.state_size`).
     """
     _check_dt(dt)
     single = isinstance(params_or_batch, PlantParams)
@@ -333,21 +369,25 @@ def simulate(params_or_batch: ParamsInput, u: np.ndarray | float, dt: float = DT
         s0 = initial_state(batch)
     else:
         s0 = np.asarray(x0, dtype=np.float64)
-        if s0.shape not in ((N_STATE,), (nb, N_STATE)) or not np.all(np.isfinite(s0)):
-            raise PlantError(f'x0 must have shape (5,) or ({nb}, 5), finite, got {s0.shape!r}')
-        s0 = project(np.broadcast_to(s0, (nb, N_STATE)), batch)
+        cols = s0.shape[-1:]
+        if cols not in ((N_STATE,), (N_STATE_SUPPLY,)) or s0.shape not in (cols, (nb,) + cols) \
+                or not np.all(np.isfinite(s0)):
+            raise PlantError(f'x0 must have shape (5,) or ({nb}, 5) (6 columns with the '
+                             f'supply reservoir), finite, got {s0.shape!r}')
+        s0 = project(as_state(np.broadcast_to(s0, (nb,) + cols), batch), batch)
     s0 = np.ascontiguousarray(s0, dtype=np.float64)
+    n_cols = s0.shape[1]
     n = choose_substeps(batch, dt) if substeps is None else substeps
     _check_substeps(n)
     if fast:
-        out = np.empty((nb, n_per + 1, N_STATE))
+        out = np.empty((nb, n_per + 1, n_cols))
         # writable C-contiguous copies: one numba specialization (and one cache entry) only
         u_t = np.array(u_arr.T, dtype=np.float64, order='C', copy=True)
         fd_t = np.array(fd_arr.T, dtype=np.float64, order='C', copy=True)
         simulate_kernel(np.array(s0, order='C', copy=True), u_t, fd_t, batch.derived_t, dt / n,
                         int(n), out)
     else:
-        out = np.empty((nb, n_per + 1, N_STATE))
+        out = np.empty((nb, n_per + 1, n_cols))
         out[:, 0] = s0
         s = s0
         for i in range(n_per):

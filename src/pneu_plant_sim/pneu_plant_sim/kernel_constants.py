@@ -74,11 +74,15 @@ K_V_STICK = 26
 K_X_OVERLAP = 27
 K_RETRACT_GAIN = 28
 K_LEAK_CONDUCTANCE = 29
-#: 1.0 if any optional effect is on (friction or a valve effect), else 0.0: the kernels take
-#: the paper's plain path for a batch without effects.
-K_EFFECTS = 30
+#: Optional supply reservoir: ``1 / supply_volume`` [1/m^3] (0: ideal supply) and the line
+#: conductance ``supply_conductance`` [kg/(s Pa)] from the source at ``Ps``.
+K_INV_SUPPLY_VOLUME = 30
+K_SUPPLY_CONDUCTANCE = 31
+#: 1.0 if any optional effect is on (friction, a valve effect or the supply reservoir), else
+#: 0.0: the kernels take the paper's plain path for a batch without effects.
+K_EFFECTS = 32
 #: Number of rows.
-N_CONSTANTS = 31
+N_CONSTANTS = 33
 
 
 def kernel_constants(fields: Mapping[str, object]) -> np.ndarray:
@@ -139,6 +143,9 @@ def kernel_constants(fields: Mapping[str, object]) -> np.ndarray:
     k[:, K_X_OVERLAP] = col('x_overlap')
     k[:, K_RETRACT_GAIN] = col('flow_gain_ratio')
     k[:, K_LEAK_CONDUCTANCE] = col('q_leak') / (col('Ps') - col('Patm'))
+    vs = col('supply_volume')
+    k[:, K_INV_SUPPLY_VOLUME] = np.divide(1.0, vs, out=np.zeros(n), where=vs > 0.0)
+    k[:, K_SUPPLY_CONDUCTANCE] = col('supply_conductance')
     k[:, K_EFFECTS] = ((fs > 0.0) | (col('x_overlap') > 0.0) | (col('q_leak') > 0.0)
-                       | (col('flow_gain_ratio') != 1.0)).astype(np.float64)
+                       | (col('flow_gain_ratio') != 1.0) | (vs > 0.0)).astype(np.float64)
     return np.ascontiguousarray(k)

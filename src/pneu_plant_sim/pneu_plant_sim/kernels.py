@@ -21,10 +21,15 @@ The kernels read the per-set constants from a table of shape (N_CONSTANTS, B)
 ``+-u_max`` and ``+-FD_MAX``; a NaN input counts as 0 (the wrappers refuse NaN before).
 
 The optional plant effects (friction with sticking, valve overlap, null leakage, unequal flow
-gains; :mod:`pneu_plant_sim.model`) sit behind the ``effects`` argument of :func:`_rhs` and
-:func:`_rk4_substep`. The loops pass it as a constant, chosen once per call from the row
-``K_EFFECTS`` of the table, so a batch without effects runs the paper's path with no extra
-code in its (vectorized) inner loop.
+gains, the supply reservoir; :mod:`pneu_plant_sim.model`) sit behind the ``effects`` argument
+of :func:`_rhs` and :func:`_rk4_substep`. The loops pass it as a constant, chosen once per call
+from the row ``K_EFFECTS`` of the table, so a batch without effects runs the paper's path with
+no extra code in its (vectorized) inner loop.
+
+The kernels carry six states, the sixth the supply reservoir pressure ``Pr`` [Pa abs]
+(:data:`pneu_plant_sim.model.PR`). On the paper's path, and for a set with the ideal supply,
+it is ``Ps`` and no flow reads it; the batch kernels take states of 5 columns (the reservoir
+at ``Ps`` on entry, not returned) or 6.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from .kernel_constants import (
     K_GAMMA_R_T,
     K_INV_MASS,
     K_INV_SUBSONIC_SPAN,
+    K_INV_SUPPLY_VOLUME,
     K_INV_TAU_V,
     K_INV_V_STRIBECK,
     K_LEAK_CONDUCTANCE,
@@ -57,6 +63,7 @@ from .kernel_constants import (
     K_SPOOL_GAIN,
     K_STATIC,
     K_STRIBECK_DROP,
+    K_SUPPLY_CONDUCTANCE,
     K_U_MAX,
     K_V10,
     K_V20,
@@ -67,7 +74,7 @@ from .kernel_constants import (
     K_X_STOP,
     K_XV_MAX,
 )
-from .model import FD_MAX, N_STATE
+from .model import FD_MAX, N_STATE, N_STATE_SUPPLY
 
 __all__ = ['advance_one', 'rhs_compiled', 'simulate_kernel', 'step_batch_kernel']
 
@@ -105,7 +112,8 @@ def _constants(table: np.ndarray, b: int) -> tuple[float, ...]:  # pragma: no co
             table[K_ALPHA_GAMMA, b], table[K_SPOOL_GAIN, b], table[K_INV_TAU_V, b],
             table[K_U_MAX, b], table[K_COULOMB, b], table[K_STRIBECK_DROP, b],
             table[K_STATIC, b], table[K_INV_V_STRIBECK, b], table[K_V_STICK, b],
-            table[K_X_OVERLAP, b], table[K_RETRACT_GAIN, b], table[K_LEAK_CONDUCTANCE, b])
+            table[K_X_OVERLAP, b], table[K_RETRACT_GAIN, b], table[K_LEAK_CONDUCTANCE, b],
+            table[K_INV_SUPPLY_VOLUME, b], table[K_SUPPLY_CONDUCTANCE, b])
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -126,20 +134,22 @@ def _friction_mode(pos: float, vel: float, p1: float, p2: float, fd: float,
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: float,
-         k: tuple[float, ...], effects: bool, mode: float
-         ) -> tuple[float, float, float, float, float]:  # pragma: no cover
+def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, pr: float, u: float,
+         fd: float, k: tuple[float, ...], effects: bool, mode: float
+         ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover
     """Corrected eqs (1)-(6) for one state; ``u``, ``fd`` already saturated, ``k`` from
-    :func:`_constants`. Returns ``(x', v', P1', P2', xv')``.
+    :func:`_constants`. Returns ``(x', v', P1', P2', xv', Pr')``.
 
     ``effects`` selects the path with the optional effects (friction, valve overlap, leakage,
-    unequal gains; :func:`pneu_plant_sim.model.rhs`); the callers pass a constant where they
-    can, so that the inlined paper path carries none of their code. ``mode`` is the friction
-    mode held over the substep (:func:`_friction_mode`; used with friction on only)."""
+    unequal gains, the supply reservoir; :func:`pneu_plant_sim.model.rhs`); the callers pass a
+    constant where they can, so that the inlined paper path carries none of their code.
+    ``mode`` is the friction mode held over the substep (:func:`_friction_mode`; used with
+    friction on only). ``pr`` is the supply reservoir pressure, read only on the effects path
+    of a set with a reservoir (``Pr' = 0`` otherwise)."""
     (x_stop, area, damping, inv_mass, v_dead, v10, v20, xv_max, x_leak, p_supply, p_atm,
      p_crit, inv_span, r_lin, reg_slope, reg_curv, flow_coeff, gamma_r_t, alpha_gamma,
      spool_gain, inv_tau_v, _, coulomb, stribeck_drop, f_static, inv_v_stribeck, v_stick,
-     x_overlap, retract_gain, leak_g) = k
+     x_overlap, retract_gain, leak_g, inv_supply_volume, supply_g) = k
     # end stops: no velocity and no acceleration into a stop (eqs 1-2)
     at_hi = pos >= x_stop
     at_lo = pos <= -x_stop
@@ -165,53 +175,65 @@ def _rhs(pos: float, vel: float, p1: float, p2: float, xv: float, u: float, fd: 
     v2 = max(raw2, v_dead)
     dv1 = area * v_eff if raw1 > v_dead else 0.0
     dv2 = -area * v_eff if raw2 > v_dead else 0.0
-    # valve: four metering edges (eq 6), with overlap and unequal gains on the effects path
+    # valve: four metering edges (eq 6), with overlap and unequal gains on the effects path;
+    # the supply edges take the reservoir pressure where there is a reservoir
     xv_c = min(max(xv, -xv_max), xv_max)
+    reservoir = effects and inv_supply_volume > 0.0
+    p_up = pr if reservoir else p_supply
     if effects:
         open_pos = max(xv_c - x_overlap, 0.0) + x_leak
         open_neg = retract_gain * max(-xv_c - x_overlap, 0.0) + x_leak
     else:
         open_pos = max(xv_c, 0.0) + x_leak
         open_neg = max(-xv_c, 0.0) + x_leak
-    m1 = (_orifice_flow(p_supply, p1, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+    in1 = _orifice_flow(p_up, p1, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
                         flow_coeff)
-          - _orifice_flow(p1, p_atm, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
-                          flow_coeff))
-    m2 = (_orifice_flow(p_supply, p2, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+    in2 = _orifice_flow(p_up, p2, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
                         flow_coeff)
-          - _orifice_flow(p2, p_atm, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
-                          flow_coeff))
+    m1 = in1 - _orifice_flow(p1, p_atm, open_neg, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                             flow_coeff)
+    m2 = in2 - _orifice_flow(p2, p_atm, open_pos, p_crit, inv_span, r_lin, reg_slope, reg_curv,
+                             flow_coeff)
     if effects and leak_g > 0.0:
         # laminar null leakage across every metering edge
-        m1 = m1 + leak_g * ((p_supply - p1) - (p1 - p_atm))
-        m2 = m2 + leak_g * ((p_supply - p2) - (p2 - p_atm))
+        m1 = m1 + leak_g * ((p_up - p1) - (p1 - p_atm))
+        m2 = m2 + leak_g * ((p_up - p2) - (p2 - p_atm))
+    dpr = 0.0
+    if reservoir:
+        # supply reservoir: inflow through the line from Ps, the valve's supply-side draw
+        drawn = in1 + in2
+        if leak_g > 0.0:
+            drawn = drawn + leak_g * ((pr - p1) + (pr - p2))
+        dpr = gamma_r_t * (supply_g * (p_supply - pr) - drawn) * inv_supply_volume
+        dpr = 0.0 if ((pr >= p_supply) & (dpr > 0.0)) | ((pr <= p_atm) & (dpr < 0.0)) else dpr
     # chambers (eqs 3-4, corrected work term), ideal relief at Ps and Patm
     dp1 = (gamma_r_t * m1 - alpha_gamma * p1 * dv1) / v1
     dp2 = (gamma_r_t * m2 - alpha_gamma * p2 * dv2) / v2
     dp1 = 0.0 if ((p1 >= p_supply) & (dp1 > 0.0)) | ((p1 <= p_atm) & (dp1 < 0.0)) else dp1
     dp2 = 0.0 if ((p2 >= p_supply) & (dp2 > 0.0)) | ((p2 <= p_atm) & (dp2 < 0.0)) else dp2
     # spool (eq 5)
-    return v_eff, acc, dp1, dp2, (spool_gain * u - xv) * inv_tau_v
+    return v_eff, acc, dp1, dp2, (spool_gain * u - xv) * inv_tau_v, dpr
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
-def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float, fd: float,
-                 k: tuple[float, ...], h: float, effects: bool
-                 ) -> tuple[float, float, float, float, float]:  # pragma: no cover
-    """One RK4 substep of ``h`` [s] from the state ``(x0..x4)``, then the projection of
+def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, x5: float, u: float,
+                 fd: float, k: tuple[float, ...], h: float, effects: bool
+                 ) -> tuple[float, float, float, float, float, float]:  # pragma: no cover
+    """One RK4 substep of ``h`` [s] from the state ``(x0..x5)``, then the projection of
     :func:`pneu_plant_sim.model.project`. On the effects path the friction mode of the start
     state is held over the substep and the sticking of :func:`pneu_plant_sim.model.stick`
-    follows the projection."""
+    follows the projection. The reservoir pressure ``x5`` is integrated only on the effects
+    path of a set with a reservoir; otherwise it is ``Ps``."""
     hh = 0.5 * h
     h6 = h / 6.0
     mode = _friction_mode(x0, x1, x2, x3, fd, k) if effects else 0.0
-    a0, a1, a2, a3, a4 = _rhs(x0, x1, x2, x3, x4, u, fd, k, effects, mode)
-    b0, b1, b2, b3, b4 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
-                              x4 + hh * a4, u, fd, k, effects, mode)
-    c0, c1, c2, c3, c4 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
-                              x4 + hh * b4, u, fd, k, effects, mode)
-    e0, e1, e2, e3, e4 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-                              x4 + h * c4, u, fd, k, effects, mode)
+    a0, a1, a2, a3, a4, a5 = _rhs(x0, x1, x2, x3, x4, x5, u, fd, k, effects, mode)
+    b0, b1, b2, b3, b4, b5 = _rhs(x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3,
+                                  x4 + hh * a4, x5 + hh * a5, u, fd, k, effects, mode)
+    c0, c1, c2, c3, c4, c5 = _rhs(x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3,
+                                  x4 + hh * b4, x5 + hh * b5, u, fd, k, effects, mode)
+    e0, e1, e2, e3, e4, e5 = _rhs(x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3,
+                                  x4 + h * c4, x5 + h * c5, u, fd, k, effects, mode)
     x0 += h6 * (a0 + 2.0 * (b0 + c0) + e0)
     x1 += h6 * (a1 + 2.0 * (b1 + c1) + e1)
     x2 += h6 * (a2 + 2.0 * (b2 + c2) + e2)
@@ -223,12 +245,16 @@ def _rk4_substep(x0: float, x1: float, x2: float, x3: float, x4: float, u: float
     x2 = min(max(x2, p_atm), p_supply)
     x3 = min(max(x3, p_atm), p_supply)
     x4 = min(max(x4, -xv_max), xv_max)
+    if effects and k[30] > 0.0:
+        x5 = min(max(x5 + h6 * (a5 + 2.0 * (b5 + c5) + e5), p_atm), p_supply)
+    else:
+        x5 = p_supply
     if effects:
         f_static, v_stick = k[24], k[26]
         if f_static > 0.0 and (abs(x1) <= v_stick or x1 * mode < 0.0) \
                 and abs(k[1] * (x2 - x3) - fd) <= f_static:
             x1 = 0.0
-    return x0, x1, x2, x3, x4
+    return x0, x1, x2, x3, x4, x5
 
 
 @numba.njit(cache=True, inline='always', error_model='numpy')
@@ -242,27 +268,32 @@ def _saturated(u: float, fd: float, u_max: float) -> tuple[float, float]:  # pra
 @numba.njit(cache=True, error_model='numpy')
 def advance_one(state: np.ndarray, u: float, fd: float, table: np.ndarray, h: float,
                 n: int) -> None:  # pragma: no cover
-    """Advance one state (5,) in place by ``n`` RK4 substeps of ``h`` [s], ``u`` [V] and
-    ``fd`` [N] held; ``table`` (N_CONSTANTS, 1)."""
+    """Advance one state (6,) in place by ``n`` RK4 substeps of ``h`` [s], ``u`` [V] and
+    ``fd`` [N] held; ``table`` (N_CONSTANTS, 1). ``state[5]`` is the supply reservoir
+    pressure (``Ps`` with the ideal supply)."""
     k = _constants(table, 0)
     u, fd = _saturated(u, fd, k[21])
-    x0, x1, x2, x3, x4 = state[0], state[1], state[2], state[3], state[4]
+    x0, x1, x2, x3, x4, x5 = state[0], state[1], state[2], state[3], state[4], state[5]
     if table[K_EFFECTS, 0] != 0.0:
         for _ in range(n):
-            x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h, True)
-    else:
+            x0, x1, x2, x3, x4, x5 = _rk4_substep(x0, x1, x2, x3, x4, x5, u, fd, k, h, True)
+    else:  # the paper's path: the reservoir is not read, it stays at Ps
         for _ in range(n):
-            x0, x1, x2, x3, x4 = _rk4_substep(x0, x1, x2, x3, x4, u, fd, k, h, False)
-    state[0], state[1], state[2], state[3], state[4] = x0, x1, x2, x3, x4
+            x0, x1, x2, x3, x4, _ = _rk4_substep(x0, x1, x2, x3, x4, 0.0, u, fd, k, h, False)
+        x5 = k[9]
+    state[0], state[1], state[2], state[3], state[4], state[5] = x0, x1, x2, x3, x4, x5
 
 
 @numba.njit(cache=True, error_model='numpy')
 def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                    h: float, n: int) -> None:  # pragma: no cover
-    """Advance ``states`` (5, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD).
+    """Advance ``states`` (6, B) in place by ``n`` RK4 substeps, batch loop innermost (SIMD).
 
     A batch in which no set has an optional effect runs the paper's path; otherwise every set
-    runs the effects path (an effect that is off there has zero coefficients)."""
+    runs the effects path (an effect that is off there has zero coefficients). The paper's
+    path neither reads nor writes the reservoir row inside its loop (it sets it to ``Ps``
+    after): a sixth row of loads and stores there stopped LLVM from vectorizing the loop
+    (measured: no packed instructions, 3 to 5 times slower at B = 256)."""
     n_sets = states.shape[1]
     u_sat = np.empty(n_sets)
     fd_sat = np.empty(n_sets)
@@ -273,75 +304,95 @@ def _advance_batch(states: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.
     if effects:
         for _ in range(n):
             for b in range(n_sets):
-                (states[0, b], states[1, b], states[2, b], states[3, b],
-                 states[4, b]) = _rk4_substep(
+                (states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
+                 states[5, b]) = _rk4_substep(
                     states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
-                    u_sat[b], fd_sat[b], _constants(table, b), h, True)
+                    states[5, b], u_sat[b], fd_sat[b], _constants(table, b), h, True)
     else:
         for _ in range(n):
             for b in range(n_sets):
-                (states[0, b], states[1, b], states[2, b], states[3, b],
-                 states[4, b]) = _rk4_substep(
+                (states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
+                 _) = _rk4_substep(
                     states[0, b], states[1, b], states[2, b], states[3, b], states[4, b],
-                    u_sat[b], fd_sat[b], _constants(table, b), h, False)
+                    0.0, u_sat[b], fd_sat[b], _constants(table, b), h, False)
+        for b in range(n_sets):
+            states[N_STATE, b] = table[K_P_SUPPLY, b]
+
+
+@numba.njit(cache=True, inline='always', error_model='numpy')
+def _load(x: np.ndarray, table: np.ndarray, states: np.ndarray) -> None:  # pragma: no cover
+    """States (6, B) from rows of ``x`` (B, 5 or 6); 5 columns: the reservoir at ``Ps``."""
+    n_cols = x.shape[1]
+    for b in range(x.shape[0]):
+        for i in range(n_cols):
+            states[i, b] = x[b, i]
+        if n_cols == N_STATE:
+            states[N_STATE, b] = table[K_P_SUPPLY, b]
 
 
 @numba.njit(cache=True, error_model='numpy')
 def step_batch_kernel(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                       h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
-    """One control period for B trajectories: ``x`` (B, 5), ``u`` and ``fd`` (B,), ``table``
-    (N_CONSTANTS, B); writes ``out`` (B, 5) (may be ``x``)."""
+    """One control period for B trajectories: ``x`` (B, 5 or 6), ``u`` and ``fd`` (B,),
+    ``table`` (N_CONSTANTS, B); writes ``out`` (same shape as ``x``; may be ``x``)."""
     n_sets = x.shape[0]
-    states = np.empty((N_STATE, n_sets))
-    for b in range(n_sets):
-        for i in range(N_STATE):
-            states[i, b] = x[b, i]
+    states = np.empty((N_STATE_SUPPLY, n_sets))
+    _load(x, table, states)
     _advance_batch(states, u, fd, table, h, n)
     for b in range(n_sets):
-        for i in range(N_STATE):
+        for i in range(x.shape[1]):
             out[b, i] = states[i, b]
 
 
 @numba.njit(cache=True, error_model='numpy')
 def simulate_kernel(x0: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
                     h: float, n: int, out: np.ndarray) -> None:  # pragma: no cover
-    """Whole open-loop runs: ``x0`` (B, 5), ``u`` and ``fd`` (N, B) per period, ``table``
-    (N_CONSTANTS, B); writes the states at the period boundaries to ``out`` (B, N + 1, 5)."""
+    """Whole open-loop runs: ``x0`` (B, C), C = 5 or 6, ``u`` and ``fd`` (N, B) per period,
+    ``table`` (N_CONSTANTS, B); writes the states at the period boundaries to ``out``
+    (B, N + 1, C)."""
     n_sets = x0.shape[0]
     n_periods = u.shape[0]
-    states = np.empty((N_STATE, n_sets))
+    n_cols = x0.shape[1]
+    states = np.empty((N_STATE_SUPPLY, n_sets))
+    _load(x0, table, states)
     for b in range(n_sets):
-        for i in range(N_STATE):
-            states[i, b] = x0[b, i]
+        for i in range(n_cols):
             out[b, 0, i] = states[i, b]
     for t in range(n_periods):
         _advance_batch(states, u[t], fd[t], table, h, n)
         for b in range(n_sets):
-            for i in range(N_STATE):
+            for i in range(n_cols):
                 out[b, t + 1, i] = states[i, b]
 
 
 @numba.njit(cache=True, error_model='numpy')
 def _rhs_rows(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray,
               out: np.ndarray) -> None:  # pragma: no cover
-    """:func:`_rhs` of each row of ``x`` (B, 5) with its set's constants; into ``out``."""
+    """:func:`_rhs` of each row of ``x`` (B, 5 or 6) with its set's constants; into ``out``
+    (same shape; 5 columns: the reservoir at ``Ps``, its derivative dropped)."""
     for b in range(x.shape[0]):
         k = _constants(table, b)
         ub, fb = _saturated(u[b], fd[b], k[21])
         mode = _friction_mode(x[b, 0], x[b, 1], x[b, 2], x[b, 3], fb, k)
-        out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4] = _rhs(
-            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], ub, fb, k, table[K_EFFECTS, b] != 0.0,
-            mode)
+        pr = x[b, N_STATE] if x.shape[1] == N_STATE_SUPPLY else k[9]
+        d0, d1, d2, d3, d4, d5 = _rhs(
+            x[b, 0], x[b, 1], x[b, 2], x[b, 3], x[b, 4], pr, ub, fb, k,
+            table[K_EFFECTS, b] != 0.0, mode)
+        out[b, 0], out[b, 1], out[b, 2], out[b, 3], out[b, 4] = d0, d1, d2, d3, d4
+        if x.shape[1] == N_STATE_SUPPLY:
+            out[b, N_STATE] = d5
 
 
 def rhs_compiled(x: np.ndarray, u: np.ndarray, fd: np.ndarray, table: np.ndarray
                  ) -> np.ndarray:
-    """The compiled right-hand side on B states: ``[x', v', P1', P2', xv']``, shape (B, 5).
+    """The compiled right-hand side on B states: ``[x', v', P1', P2', xv']``, shape (B, 5)
+    (and ``Pr'`` for 6-column states).
 
     Parameters
     ----------
-    x : ndarray (B, 5)
-        States ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``.
+    x : ndarray (B, 5) or (B, 6)
+        States ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``, with the supply
+        reservoir pressure ``Pr`` [Pa abs] as a sixth column.
     u, fd : ndarray (B,)
         Valve voltages [V] and disturbance forces [N] (saturated here, as in every period).
     table : ndarray (N_CONSTANTS, B)

@@ -143,6 +143,9 @@ _STATE_SCALE = np.array([1e-6, 1e-6, 1.0, 1.0, 1e-9])  # finite-difference steps
 def jacobian(params: PlantParams, op: OperatingPoint) -> tuple[np.ndarray, np.ndarray]:
     """Numerical Jacobian of :func:`pneu_plant_sim.model.rhs` at ``op`` (central differences).
 
+    Of the paper's five states: a supply reservoir (``supply_volume > 0``) counts as charged
+    to ``Ps`` (its own mode is not linearized).
+
     Steps: 1e-6 m, 1e-6 m/s, 1 Pa, 1 Pa, 1e-9 m; 1e-6 V; 1e-3 N. At ``xv = 0`` the flow of a
     critical-centre valve has a kink; the central difference is the mean of the one-sided slopes,
     as is :func:`flow_coefficients`.

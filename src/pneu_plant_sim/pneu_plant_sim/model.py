@@ -55,7 +55,25 @@ Optional effects of real axes, all off by default (the paper's plant; doc/model.
   ``d``: a stuck piston neither drifts nor chatters;
 * valve (eq 6): spool overlap ``x_overlap`` (every edge opens only beyond ``+-x_overlap``), the
   retracting edges' opening scaled by ``flow_gain_ratio``, and a laminar null leakage
-  ``G (Pu - Pd)`` across every edge, ``G = q_leak / (Ps - Patm)`` (see :func:`chamber_flows`).
+  ``G (Pu - Pd)`` across every edge, ``G = q_leak / (Ps - Patm)`` (see :func:`chamber_flows`);
+* supply reservoir (``supply_volume > 0``): the valve's supply edges draw from a reservoir of
+  volume ``V_s = supply_volume`` whose pressure ``Pr`` is a sixth state (index ``PR``), fed from
+  the ideal source at ``Ps`` through the laminar line conductance ``G_s = supply_conductance``
+  [kg/(s Pa)] (charged adiabatically at the supply temperature, as the chambers of eqs 3-4)::
+
+      Pr' = gamma R T (G_s (Ps - Pr) - ms') / V_s
+      ms' = q(Pr, P1, open_ext) + q(Pr, P2, open_ret) + G ((Pr - P1) + (Pr - P2))
+
+  with ``ms'`` the valve's supply-side mass flow (:func:`supply_flow`) and every supply edge of
+  eq (6) taking ``Pr`` instead of ``Ps``. A steady draw ``ms'`` sags the supply by
+  ``ms' / G_s``; with the valve closed ``Pr`` returns to ``Ps`` with the time constant
+  ``V_s / (gamma R T G_s)``. ``Pr`` is kept in ``[Patm, Ps]`` as the chamber pressures are.
+
+States therefore have 5 columns (the paper's plant, :data:`N_STATE`) or 6 with the supply
+reservoir (:data:`N_STATE_SUPPLY`, :func:`state_size`); :func:`as_state` converts between them
+(a 5-column state has its reservoir charged to ``Ps``). :func:`rhs` and :func:`project` take
+either; a 5-column state given to :func:`rhs` of a set with a reservoir sees the reservoir at
+``Ps`` (its derivative is not returned; the integrators refuse such states).
 """
 
 from __future__ import annotations
@@ -70,11 +88,13 @@ from .kernel_constants import (
     K_FLOW_COEFF,
     K_GAMMA_R_T,
     K_INV_MASS,
+    K_INV_SUPPLY_VOLUME,
     K_INV_V_STRIBECK,
     K_LEAK_CONDUCTANCE,
     K_REG_SLOPE,
     K_RETRACT_GAIN,
     K_STRIBECK_DROP,
+    K_SUPPLY_CONDUCTANCE,
     K_V_DEAD,
     K_X_LEAK,
     K_XV_MAX,
@@ -88,12 +108,15 @@ ParamsLike = PlantParams | ParamArrays
 __all__ = [
     'FD_MAX',
     'N_STATE',
+    'N_STATE_SUPPLY',
     'P1',
     'P2',
+    'PR',
     'V',
     'X',
     'XV',
     'ParamsLike',
+    'as_state',
     'chamber_flows',
     'chamber_volumes',
     'flow_stiffness_bound',
@@ -104,7 +127,9 @@ __all__ = [
     'project',
     'rhs',
     'sliding_friction',
+    'state_size',
     'stick',
+    'supply_flow',
 ]
 
 #: State index: piston position [m].
@@ -117,8 +142,12 @@ P1 = 2
 P2 = 3
 #: State index: spool position [m].
 XV = 4
-#: Number of states.
+#: Number of states of the paper's plant (ideal supply).
 N_STATE = 5
+#: State index of the optional supply reservoir pressure [Pa abs] (``supply_volume > 0``).
+PR = 5
+#: Number of states with the supply reservoir.
+N_STATE_SUPPLY = 6
 
 #: Disturbance forces are saturated to +-FD_MAX [N] (far beyond any physical load here), so that
 #: no finite input overflows the integrator.
@@ -152,8 +181,57 @@ def mass_flow(pu: np.ndarray | float, pd: np.ndarray | float, xv: np.ndarray | f
     return np.asarray(np.where(pu >= pd, mag, -mag))
 
 
+def state_size(params: ParamsLike) -> int:
+    """Number of state columns of the model of ``params``: 6 if some set has the supply
+    reservoir (``supply_volume > 0``), else 5."""
+    return N_STATE_SUPPLY if params.supply else N_STATE
+
+
+def as_state(x: np.ndarray, params: ParamsLike) -> np.ndarray:
+    """State(s) ``x`` with the columns of the model of ``params`` (:func:`state_size`).
+
+    A 5-column state given to a model with the supply reservoir gets ``Pr = Ps`` (reservoir
+    charged); a 6-column state given to the paper's model loses its ``Pr``. Returns ``x``
+    itself (as float64) when it already fits.
+
+    Raises
+    ------
+    PlantError
+        If ``x`` has neither 5 nor 6 columns.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    want = state_size(params)
+    if x.ndim == 0 or x.shape[-1] not in (N_STATE, N_STATE_SUPPLY):
+        raise PlantError(f'a state has 5 or 6 columns, got shape {x.shape!r}')
+    if x.shape[-1] == want:
+        return x
+    if want == N_STATE:
+        return x[..., :N_STATE]
+    ps = np.asarray(params.Ps, dtype=np.float64)
+    lead = np.broadcast_shapes(x.shape[:-1], ps.shape)
+    out = np.empty(lead + (N_STATE_SUPPLY,))
+    out[..., :N_STATE] = x
+    out[..., PR] = ps
+    return out
+
+
+def _openings(xv: np.ndarray | float, params: ParamsLike) -> tuple[np.ndarray, np.ndarray]:
+    """Openings [m] of the extending edges (Ps -> 1, 2 -> Patm) and of the retracting edges
+    (Ps -> 2, 1 -> Patm) for a spool position ``xv`` [m] (see :func:`chamber_flows`)."""
+    xv_max = params.kv * params.u_max
+    xv = np.clip(xv, -xv_max, xv_max)
+    if np.any(_valve_effects(params)):
+        pos = np.maximum(xv - params.x_overlap, 0.0) + params.x_leak
+        neg = params.flow_gain_ratio * np.maximum(-xv - params.x_overlap, 0.0) + params.x_leak
+    else:
+        pos = np.maximum(xv, 0.0) + params.x_leak
+        neg = np.maximum(-xv, 0.0) + params.x_leak
+    return pos, neg
+
+
 def chamber_flows(p1: np.ndarray | float, p2: np.ndarray | float, xv: np.ndarray | float,
-                  params: ParamsLike) -> tuple[np.ndarray, np.ndarray]:
+                  params: ParamsLike, supply_pressure: np.ndarray | float | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Mass flows into chambers 1 and 2 [kg/s] for a spool position ``xv`` [m] (eq 6).
 
     ``xv > 0`` connects chamber 1 to supply and chamber 2 to exhaust, ``xv < 0`` the reverse;
@@ -168,23 +246,38 @@ def chamber_flows(p1: np.ndarray | float, p2: np.ndarray | float, xv: np.ndarray
     supply to exhaust::
 
         m1' += G ((Ps - P1) - (P1 - Patm)),   m2' += G ((Ps - P2) - (P2 - Patm))
+
+    ``supply_pressure`` [Pa abs] is the pressure at the valve's supply port, the reservoir
+    pressure ``Pr`` with the supply reservoir (default ``Ps``: the ideal supply); the supply
+    edges and the supply side of the leak take it instead of ``Ps``.
     """
-    xv_max = params.kv * params.u_max
-    xv = np.clip(xv, -xv_max, xv_max)
-    effects = _valve_effects(params)
-    if np.any(effects):
-        pos = np.maximum(xv - params.x_overlap, 0.0) + params.x_leak
-        neg = params.flow_gain_ratio * np.maximum(-xv - params.x_overlap, 0.0) + params.x_leak
-    else:
-        pos = np.maximum(xv, 0.0) + params.x_leak
-        neg = np.maximum(-xv, 0.0) + params.x_leak
-    m1 = mass_flow(params.Ps, p1, pos, params) - mass_flow(p1, params.Patm, neg, params)
-    m2 = mass_flow(params.Ps, p2, neg, params) - mass_flow(p2, params.Patm, pos, params)
+    pos, neg = _openings(xv, params)
+    ps = params.Ps if supply_pressure is None else supply_pressure
+    m1 = mass_flow(ps, p1, pos, params) - mass_flow(p1, params.Patm, neg, params)
+    m2 = mass_flow(ps, p2, neg, params) - mass_flow(p2, params.Patm, pos, params)
     if np.any(np.asarray(params.q_leak) > 0.0):
         g = params.q_leak / (params.Ps - params.Patm)
-        m1 = m1 + g * ((params.Ps - p1) - (p1 - params.Patm))
-        m2 = m2 + g * ((params.Ps - p2) - (p2 - params.Patm))
+        m1 = m1 + g * ((ps - p1) - (p1 - params.Patm))
+        m2 = m2 + g * ((ps - p2) - (p2 - params.Patm))
     return m1, m2
+
+
+def supply_flow(p1: np.ndarray | float, p2: np.ndarray | float, xv: np.ndarray | float,
+                params: ParamsLike, supply_pressure: np.ndarray | float | None = None
+                ) -> np.ndarray:
+    """Mass flow the valve draws from its supply port [kg/s] (the supply side of eq 6).
+
+    ``ms' = q(Pr, P1, open_ext) + q(Pr, P2, open_ret) + G ((Pr - P1) + (Pr - P2))`` with the
+    openings and the leak conductance ``G`` of :func:`chamber_flows` and ``Pr`` the supply
+    pressure (default ``Ps``); negative when a chamber above ``Pr`` blows back.
+    """
+    pos, neg = _openings(xv, params)
+    ps = params.Ps if supply_pressure is None else supply_pressure
+    ms = mass_flow(ps, p1, pos, params) + mass_flow(ps, p2, neg, params)
+    if np.any(np.asarray(params.q_leak) > 0.0):
+        g = params.q_leak / (params.Ps - params.Patm)
+        ms = ms + g * ((ps - p1) + (ps - p2))
+    return np.asarray(ms)
 
 
 def _valve_effects(params: ParamsLike) -> np.ndarray:
@@ -268,8 +361,9 @@ def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
     t : float
         Time [s] (unused: the model is time invariant; kept for the ``f(t, x, u, params)``
         convention).
-    x : ndarray, shape (5,) or (B, 5)
-        State ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``.
+    x : ndarray, shape (5,) or (B, 5), or 6 columns
+        State ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``, with the supply
+        reservoir pressure ``Pr`` [Pa abs] as a sixth column (module docstring).
     u : float or ndarray, shape (B,)
         Valve voltage [V], saturated to ``+-u_max``.
     params : PlantParams or ParamArrays
@@ -284,11 +378,14 @@ def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
     Returns
     -------
     ndarray, same shape as the broadcast state
-        ``[x', v', P1', P2', xv']``. With friction on and the piston stuck (mode 0)
+        ``[x', v', P1', P2', xv']`` (and ``Pr'`` for a 6-column state; 0 for sets with the
+        ideal supply, whose flows take ``Ps``). With friction on and the piston stuck (mode 0)
         ``x' = v' = 0`` and the chambers see no volume change; sliding (mode ``d``),
         ``v' = (A (P1 - P2) - fd - b v - F_f) / M`` with ``F_f`` of :func:`sliding_friction`.
     """
     x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 0 or x.shape[-1] not in (N_STATE, N_STATE_SUPPLY):
+        raise PlantError(f'a state has 5 or 6 columns, got shape {x.shape!r}')
     pos, vel, p1, p2, xv = (x[..., i] for i in range(N_STATE))
     x_stop = params.x_stop
     at_hi = pos >= x_stop
@@ -311,7 +408,11 @@ def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
     acc = np.where(blocked, 0.0, acc)
 
     v1, v2, dv1, dv2 = chamber_volumes(pos, params)
-    m1, m2 = chamber_flows(p1, p2, xv, params)
+    reservoir = np.asarray(params.supply_volume) > 0.0
+    pr = None
+    if x.shape[-1] == N_STATE_SUPPLY and np.any(reservoir):
+        pr = np.where(reservoir, x[..., PR], params.Ps)  # the ideal supply takes Ps
+    m1, m2 = chamber_flows(p1, p2, xv, params, pr)
     grt = params.gamma * params.R * params.T
     ag = params.alpha * params.gamma
     dp1 = (grt * m1 - ag * p1 * dv1 * v_eff) / v1
@@ -324,16 +425,30 @@ def rhs(t: float, x: np.ndarray, u: np.ndarray | float, params: ParamsLike,
 
     u_c = np.clip(u, -params.u_max, params.u_max)
     dxv = (params.kv * u_c - xv) / params.tau_v
-    return np.stack(np.broadcast_arrays(v_eff, acc, dp1, dp2, dxv), axis=-1)
+    if x.shape[-1] == N_STATE:
+        return np.stack(np.broadcast_arrays(v_eff, acc, dp1, dp2, dxv), axis=-1)
+    dpr = np.zeros(np.shape(pos))
+    if pr is not None:
+        # supply reservoir: line inflow from Ps minus the valve's draw, relief at Ps and Patm
+        net = params.supply_conductance * (params.Ps - pr) - supply_flow(p1, p2, xv, params, pr)
+        dpr = np.where(reservoir, grt * net / np.where(reservoir, params.supply_volume, 1.0),
+                       0.0)
+        dpr = np.where(((pr >= params.Ps) & (dpr > 0.0)) | ((pr <= params.Patm) & (dpr < 0.0)),
+                       0.0, dpr)
+    return np.stack(np.broadcast_arrays(v_eff, acc, dp1, dp2, dxv, dpr), axis=-1)
 
 
 def project(x: np.ndarray, params: ParamsLike) -> np.ndarray:
     """Project a state onto the physical set (end stops, pressure bounds, spool stroke).
 
     Position clamped to ``[-x_stop, x_stop]`` with the velocity into a stop set to zero;
-    pressures clamped to ``[Patm, Ps]``; spool clamped to ``+-kv u_max``. Returns a new array.
+    pressures clamped to ``[Patm, Ps]``; spool clamped to ``+-kv u_max``; a sixth column, the
+    supply reservoir pressure, clamped to ``[Patm, Ps]`` (set to ``Ps`` for sets with the ideal
+    supply). Returns a new array.
     """
     x = np.array(x, dtype=np.float64, copy=True)
+    if x.ndim == 0 or x.shape[-1] not in (N_STATE, N_STATE_SUPPLY):
+        raise PlantError(f'a state has 5 or 6 columns, got shape {x.shape!r}')
     pos = x[..., X]
     vel = x[..., V]
     hi = pos >= params.x_stop
@@ -344,6 +459,9 @@ def project(x: np.ndarray, params: ParamsLike) -> np.ndarray:
     x[..., P2] = np.clip(x[..., P2], params.Patm, params.Ps)
     xv_max = params.kv * params.u_max
     x[..., XV] = np.clip(x[..., XV], -xv_max, xv_max)
+    if x.shape[-1] == N_STATE_SUPPLY:
+        x[..., PR] = np.where(np.asarray(params.supply_volume) > 0.0,
+                              np.clip(x[..., PR], params.Patm, params.Ps), params.Ps)
     return x
 
 
@@ -381,6 +499,8 @@ def stick(x: np.ndarray, mode: np.ndarray | float, fd: np.ndarray | float,
 def initial_state(params: ParamsLike, position: float | np.ndarray | None = None) -> np.ndarray:
     """State at rest, valve centred, both chambers at the null pressure ``P0``.
 
+    With the supply reservoir (:func:`state_size` 6) its pressure is ``Ps`` (charged).
+
     Parameters
     ----------
     params : PlantParams or ParamArrays
@@ -389,7 +509,8 @@ def initial_state(params: ParamsLike, position: float | np.ndarray | None = None
 
     Returns
     -------
-    ndarray, shape (5,) for PlantParams, (B, 5) for ParamArrays
+    ndarray, shape (5,) for PlantParams, (B, 5) for ParamArrays (6 columns with the supply
+    reservoir)
     """
     pos = params.x_init if position is None else position
     pos_a = np.asarray(pos, dtype=np.float64)
@@ -397,10 +518,13 @@ def initial_state(params: ParamsLike, position: float | np.ndarray | None = None
         raise PlantError(f'position {pos!r} [m] is not within the end stops')
     p0 = np.asarray(params.P0, dtype=np.float64)
     shape = np.broadcast_shapes(pos_a.shape, p0.shape)
-    out = np.zeros(shape + (N_STATE,))
+    n_cols = state_size(params)
+    out = np.zeros(shape + (n_cols,))
     out[..., X] = pos_a
     out[..., P1] = p0
     out[..., P2] = p0
+    if n_cols == N_STATE_SUPPLY:
+        out[..., PR] = params.Ps
     return out
 
 
@@ -414,13 +538,19 @@ def flow_stiffness_bound(params: ParamsLike) -> np.ndarray:
     ``gamma R T C1 Kf (kv u_max + 2 x_leak) a / (sqrt(T) V_dead)``. 2.63e4 1/s at nominal.
     With valve effects the spool opening is ``max(1, flow_gain_ratio) kv u_max`` and the
     laminar leak adds ``2 gamma R T G / V_dead`` (``G = q_leak / (Ps - Patm)``).
+
+    With the supply reservoir the pressure mode of a chamber coupled to the reservoir is
+    faster by the reservoir's own rate, the same flow slope over ``V_s`` plus its line:
+    ``gamma R T (C1 Kf o a / sqrt(T) + 2 G + G_s) / V_s`` (0 with the ideal supply), added.
     """
     k = params.derived if isinstance(params, ParamArrays) else kernel_constants(params.as_dict())
-    return np.asarray(k[:, K_GAMMA_R_T] * k[:, K_FLOW_COEFF]
-                      * (k[:, K_XV_MAX] * np.maximum(k[:, K_RETRACT_GAIN], 1.0)
-                         + 2.0 * k[:, K_X_LEAK]) * k[:, K_REG_SLOPE]
-                      / k[:, K_V_DEAD]
-                      + k[:, K_GAMMA_R_T] * 2.0 * k[:, K_LEAK_CONDUCTANCE] / k[:, K_V_DEAD])
+    grt, coeff, slope_a = k[:, K_GAMMA_R_T], k[:, K_FLOW_COEFF], k[:, K_REG_SLOPE]
+    opening = k[:, K_XV_MAX] * np.maximum(k[:, K_RETRACT_GAIN], 1.0) + 2.0 * k[:, K_X_LEAK]
+    leak = k[:, K_LEAK_CONDUCTANCE]
+    chambers = grt * coeff * opening * slope_a / k[:, K_V_DEAD] + grt * 2.0 * leak / k[:, K_V_DEAD]
+    reservoir = grt * k[:, K_INV_SUPPLY_VOLUME] * (coeff * opening * slope_a + 2.0 * leak
+                                                   + k[:, K_SUPPLY_CONDUCTANCE])
+    return np.asarray(chambers + reservoir)
 
 
 def friction_stiffness_bound(params: ParamsLike) -> np.ndarray:

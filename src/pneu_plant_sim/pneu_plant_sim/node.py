@@ -14,7 +14,12 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,7 +40,9 @@ _NAMES = [name for name, *_ in parameter_table()]
 
 def _descriptor(text: str, rng: tuple[float, float] | None, default: Any) -> ParameterDescriptor:
     desc = ParameterDescriptor(description=text)
-    if rng is not None and not isinstance(default, int):
+    if rng is not None and isinstance(default, int):
+        desc.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
+    elif rng is not None:
         desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
                                                         to_value=float(rng[1]), step=0.0)]
     return desc
@@ -153,7 +160,7 @@ class PlantSimNode(Node):
         m.header.stamp = stamp
         m.position, m.velocity = float(s.state[X]), float(s.state[V])
         m.pressure_1, m.pressure_2 = float(s.state[P1]), float(s.state[P2])
-        m.spool_position, m.supply_pressure = float(s.state[XV]), cfg.params.Ps
+        m.spool_position, m.supply_pressure = float(s.state[XV]), s.supply_pressure
         m.disturbance_force = s.disturbance_force
         m.status = ((ActuatorState.STATUS_WATCHDOG if s.watchdog else 0)
                     | (ActuatorState.STATUS_COMMAND_REFUSED if s.refused else 0)

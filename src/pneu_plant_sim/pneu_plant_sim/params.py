@@ -52,7 +52,11 @@ section 'Optional plant effects'):
   [m/s] (off while ``Fs = 0``);
 * valve: spool overlap ``x_overlap`` [m] (a dead band of ``x_overlap / kv`` [V] around 0 V),
   laminar null leakage ``q_leak`` [kg/s] and the flow gain ratio ``flow_gain_ratio`` [-] of
-  retraction to extension (off at 0, 0 and 1).
+  retraction to extension (off at 0, 0 and 1);
+* supply: a reservoir of volume ``supply_volume`` [m^3] at the valve's supply port, fed from
+  the ideal source at ``Ps`` through the line conductance ``supply_conductance`` [kg/(s Pa)]
+  and drained by the valve, so that the supply pressure sags with the flow drawn (off while
+  ``supply_volume = 0``: the ideal supply at ``Ps``).
 """
 
 from __future__ import annotations
@@ -84,6 +88,7 @@ __all__ = [
     'FRICTION_FIELDS',
     'PARAM_RANGES',
     'PARAM_UNITS',
+    'SUPPLY_FIELDS',
     'UNCERTAIN',
     'VALVE_EFFECT_FIELDS',
     'ParamArrays',
@@ -140,6 +145,8 @@ PARAM_RANGES: dict[str, tuple[float, float]] = {
     'x_overlap': (0.0, 5.0e-3),   # [m]
     'q_leak': (0.0, 1.0e-2),      # [kg/s]
     'flow_gain_ratio': (0.25, 4.0),  # [-]
+    'supply_volume': (0.0, 1.0),  # [m^3]
+    'supply_conductance': (1.0e-9, 1.0e-4),  # [kg/(s Pa)]
 }
 
 #: Unit of every field, for messages and ROS parameter descriptions.
@@ -149,6 +156,7 @@ PARAM_UNITS: dict[str, str] = {
     'Pcr': '-', 'V10': 'm^3', 'V20': 'm^3', 'V_dead': 'm^3', 'x_stop': 'm', 'P0': 'Pa abs',
     'x_init': 'm', 'x_leak': 'm', 'lin_width': '-', 'Fc': 'N', 'Fs': 'N', 'v_stribeck': 'm/s',
     'v_stick': 'm/s', 'x_overlap': 'm', 'q_leak': 'kg/s', 'flow_gain_ratio': '-',
+    'supply_volume': 'm^3', 'supply_conductance': 'kg/(s Pa)',
 }
 
 #: Fields of the optional friction effect (off while ``Fs = 0``).
@@ -156,6 +164,8 @@ FRICTION_FIELDS: tuple[str, ...] = ('Fc', 'Fs', 'v_stribeck', 'v_stick')
 #: Fields of the optional valve effects (off at ``x_overlap = q_leak = 0``,
 #: ``flow_gain_ratio = 1``).
 VALVE_EFFECT_FIELDS: tuple[str, ...] = ('x_overlap', 'q_leak', 'flow_gain_ratio')
+#: Fields of the optional supply reservoir (off while ``supply_volume = 0``: ideal supply).
+SUPPLY_FIELDS: tuple[str, ...] = ('supply_volume', 'supply_conductance')
 
 
 @dataclass(frozen=True)
@@ -226,6 +236,17 @@ class PlantParams:
         valve's total supply-to-exhaust flow with both working ports blocked (0: none).
     flow_gain_ratio : float
         Flow gain of retraction (xv < 0) over that of extension (xv > 0) [-] (1: symmetric).
+    supply_volume : float
+        Volume of the supply reservoir at the valve's supply port (hose, manifold, a local air
+        tank) [m^3] (0: ideal supply, the valve sees ``Ps`` at any flow). With a volume the
+        reservoir pressure is a sixth state ``PS`` of the model
+        (:mod:`pneu_plant_sim.model`).
+    supply_conductance : float
+        Laminar conductance of the line from the ideal source at ``Ps`` to the reservoir
+        [kg/(s Pa)]: inflow ``supply_conductance (Ps - P_supply)`` (default 2e-6; used only
+        with ``supply_volume > 0``). A steady draw ``q`` [kg/s] sags the supply by
+        ``q / supply_conductance`` [Pa]; a closed valve recovers with the time constant
+        ``supply_volume / (gamma R T supply_conductance)`` [s].
     """
 
     M: float = 1.91
@@ -257,6 +278,8 @@ class PlantParams:
     x_overlap: float = 0.0
     q_leak: float = 0.0
     flow_gain_ratio: float = 1.0
+    supply_volume: float = 0.0
+    supply_conductance: float = 2.0e-6
 
     @property
     def friction(self) -> bool:
@@ -267,6 +290,18 @@ class PlantParams:
     def valve_effects(self) -> bool:
         """Whether any valve effect is on (overlap, null leakage, unequal flow gains)."""
         return self.x_overlap > 0.0 or self.q_leak > 0.0 or self.flow_gain_ratio != 1.0
+
+    @property
+    def supply(self) -> bool:
+        """Whether the supply reservoir is modelled (``supply_volume > 0``): the state then has
+        the sixth component ``PS``, the supply pressure at the valve."""
+        return self.supply_volume > 0.0
+
+    @property
+    def supply_time_constant(self) -> float:
+        """Time constant of the supply reservoir with the valve closed [s]:
+        ``supply_volume / (gamma R T supply_conductance)`` (0 with the ideal supply)."""
+        return self.supply_volume / (self.gamma * self.R * self.T * self.supply_conductance)
 
     @classmethod
     def nominal(cls) -> PlantParams:
@@ -416,7 +451,8 @@ def sample(n: int, rng: np.random.Generator | int | None = None,
 class ParamArrays:
     """Structure of arrays of B parameter sets: every field of :class:`PlantParams`, shape (B,).
 
-    Build with :func:`stack`. ``derived`` holds the per-set constants of the compiled kernels
+    Build with :func:`stack`. ``supply`` tells whether some set models the supply reservoir.
+    ``derived`` holds the per-set constants of the compiled kernels
     (shape (B, N_CONSTANTS), see :func:`pneu_plant_sim.kernel_constants.kernel_constants`),
     ``derived_t`` its transpose (N_CONSTANTS, B), C-contiguous, the table the kernels read.
     """
@@ -450,13 +486,18 @@ class ParamArrays:
     x_overlap: np.ndarray
     q_leak: np.ndarray
     flow_gain_ratio: np.ndarray
+    supply_volume: np.ndarray
+    supply_conductance: np.ndarray
     derived: np.ndarray = field(init=False, repr=False, compare=False)
     derived_t: np.ndarray = field(init=False, repr=False, compare=False)
+    #: whether some set models the supply reservoir (its states then have 6 columns)
+    supply: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         d = kernel_constants({k: getattr(self, k) for k in FIELD_NAMES})
         object.__setattr__(self, 'derived', d)
         object.__setattr__(self, 'derived_t', np.ascontiguousarray(d.T))
+        object.__setattr__(self, 'supply', bool(np.any(np.asarray(self.supply_volume) > 0.0)))
 
     def __len__(self) -> int:
         return int(self.M.shape[0])

@@ -369,10 +369,13 @@ def _flatten(tree, prefix=''):
             yield f'{prefix}{key}', value
 
 
-def test_realistic_preset_loads_and_validates():
-    """config/realistic_32mm.yaml is a plant_sim params file whose every name is a parameter
-    of the node with the declared type; it validates into a plant with every effect on."""
-    doc = yaml.safe_load(PRESET.read_text())
+@pytest.mark.parametrize('preset', ['realistic_32mm.yaml', 'realistic_32mm_delays.yaml'])
+def test_realistic_preset_loads_and_validates(preset):
+    """config/realistic_32mm*.yaml are plant_sim params files whose every name is a parameter
+    of the node with the declared type; each validates into a plant with every effect on (the
+    supply reservoir too); the _delays one is the other with the command and measurement
+    delays added, and nothing else changed."""
+    doc = yaml.safe_load((PRESET.parent / preset).read_text())
     assert list(doc) == ['plant_sim'] and list(doc['plant_sim']) == ['ros__parameters']
     given = dict(_flatten(doc['plant_sim']['ros__parameters']))
     table = {name: default for name, default, _, _ in parameter_table()}
@@ -384,6 +387,13 @@ def test_realistic_preset_loads_and_validates():
     assert p.friction and p.x_overlap > 0.0 and p.q_leak > 0.0 and p.flow_gain_ratio != 1.0
     assert (p.A, p.M, p.V10) == (NOM.A, NOM.M, NOM.V10)  # Table 1 otherwise
     assert cfg.sensor.noisy
+    assert p.supply and 1e-3 < p.supply_time_constant < 5e-2
+    if preset.endswith('_delays.yaml'):
+        assert 1 <= cfg.command_delay_steps <= 5 and 1 <= cfg.measurement_delay_steps <= 5
+        plain = dict(_flatten(yaml.safe_load(PRESET.read_text())['plant_sim']['ros__parameters']))
+        assert {k: v for k, v in given.items() if 'delay' not in k} == plain
+    else:
+        assert cfg.command_delay_steps == cfg.measurement_delay_steps == 0
     # the piston is held by the seals against less than Fs and the valve is shut in its band
     st = PlantStepper(p)
     states = np.array([st.step(0.5 * p.x_overlap / p.kv, 0.5 * p.Fs) for _ in range(200)])

@@ -28,24 +28,36 @@ def _states(rng, n, params):
     return x
 
 
-@pytest.mark.parametrize('sets', ['corners', 'random', 'leaky'])
+@pytest.mark.parametrize('sets', ['corners', 'random', 'leaky', 'supply'])
 def test_compiled_rhs_equals_reference_rhs(sets):
-    """Kernels' compiled RHS equals model.rhs to 1e-12 relative on random states and inputs."""
-    rng = np.random.default_rng({'corners': 1, 'random': 2, 'leaky': 3}[sets])
+    """Kernels' compiled RHS equals model.rhs to 1e-12 relative on random states and inputs
+    ('supply': a supply reservoir, its pressure the sixth state, from Patm to Ps)."""
+    rng = np.random.default_rng({'corners': 1, 'random': 2, 'leaky': 3, 'supply': 4}[sets])
     if sets == 'corners':
         plist = [p for _, p in corners()] * 40
     elif sets == 'random':
         plist = sample(1000, rng)
-    else:
+    elif sets == 'leaky':
         plist = [p.replace(x_leak=float(rng.uniform(0, 5e-5))) for p in sample(500, rng)]
+    else:
+        plist = [p.replace(supply_volume=float(10 ** rng.uniform(-5, -1)),
+                           supply_conductance=float(10 ** rng.uniform(-8, -4)))
+                 for p in sample(500, rng)]
     batch = stack(plist)
     x = _states(rng, len(batch), batch)
+    scale = SCALE
+    if sets == 'supply':
+        pr = rng.uniform(0.2, 1.0, len(batch)) * batch.Ps
+        pr[::5] = batch.Ps[::5]
+        x = np.column_stack([x, pr])
+        scale = np.append(SCALE, 1e7)
     u = rng.uniform(-15.0, 15.0, len(batch))
     fd = rng.uniform(-2e3, 2e3, len(batch))
     fd[::50] = 3.0 * FD_MAX
     ref = rhs(0.0, x, u, batch, fd)
     fast = rhs_compiled(x, u, fd, batch.derived_t)
-    tol = 1e-12 * np.maximum(np.abs(ref), SCALE)
+    assert fast.shape == x.shape
+    tol = 1e-12 * np.maximum(np.abs(ref), scale)
     bad = np.abs(fast - ref) > tol
     assert not bad.any(), (np.argwhere(bad)[:5], fast[bad][:5], ref[bad][:5])
 

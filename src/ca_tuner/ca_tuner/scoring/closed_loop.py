@@ -72,7 +72,7 @@ from it2flc_controller.errors import FuzzyError
 from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.errors import PlantError
 from pneu_plant_sim.integrate import PlantStepper, choose_substeps, step_batch
-from pneu_plant_sim.model import N_STATE, P1, P2, XV, V, X, initial_state, project
+from pneu_plant_sim.model import N_STATE, P1, P2, XV, V, X, as_state, initial_state, project
 from pneu_plant_sim.params import ParamArrays, PlantParams, stack
 from pneu_plant_sim.sensor import SensorModel
 
@@ -201,7 +201,7 @@ def _initial_states(batch: ParamArrays, initial_position: ArrayLike | None,
             if np.any(np.abs(np.broadcast_to(s, (b, N_STATE))[:, X]) > batch.x_stop):
                 msg = 'x0 puts a piston beyond its end stops'
                 raise TunerError(msg)
-            s = project(np.array(np.broadcast_to(s, (b, N_STATE))), batch)
+            s = project(as_state(np.array(np.broadcast_to(s, (b, N_STATE))), batch), batch)
             return np.ascontiguousarray(s, dtype=np.float64)
         pos = None if initial_position is None else np.broadcast_to(
             np.asarray(initial_position, dtype=np.float64), (b,))
@@ -354,7 +354,8 @@ def simulate_closed_loop(
     # recordings: the setpoint is known up front; with record='full' one copy of the whole
     # state per period into an (N + 1, B, 5) array, else only the position
     rec_r = x_init[None, :] + profile.offset(t)[:, None]
-    rec_x = np.empty((n_per + 1, b, N_STATE)) if record == 'full' else None
+    # x has 6 columns with a supply reservoir (pneu_plant_sim.model.state_size)
+    rec_x = np.empty((n_per + 1, b, x.shape[1])) if record == 'full' else None
     rec_y = np.empty(shape) if rec_x is None else None
     rec_ym = np.empty(shape) if sensor is not None else None
     rec_u = np.empty(shape)

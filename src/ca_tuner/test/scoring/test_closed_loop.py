@@ -184,6 +184,49 @@ def test_command_delay_applies_the_command_of_d_periods_before() -> None:
                             command_delay_steps=bad)  # type: ignore[arg-type]
 
 
+def test_command_delay_is_the_plant_sims_command_delay() -> None:
+    """The offline loop's command_delay_steps and plant_sim's (its ROS-free axis in lockstep,
+    the controller answering each published state) give the same trajectory bit for bit: the
+    command computed from the state at t_k is held over period k + d."""
+    from pneu_plant_sim.driver.axis import SimAxis
+    from pneu_plant_sim.driver.config import SimConfig, parameter_table
+
+    d, n = 3, 250
+    prof = Profile.step(0.1)
+    tr = simulate_scalar(ControllerConfig(), NOMINAL, prof, n * 1e-3, command_delay_steps=d)
+    values = {name: default for name, default, _, _ in parameter_table()}
+    axis = SimAxis(SimConfig.from_values({**values, 'clock_mode': 'lockstep',
+                                          'command_delay_steps': d}))
+    ctrl = Controller(ControllerConfig())
+    ctrl.reset()
+    pos = []
+    for k in range(n + 1):
+        s = axis.sample().state
+        pos.append(s[0])
+        out = ctrl.step(k * 1e-3, float(prof.offset(np.array([k * 1e-3]))[0]), s[0], s[2], s[3])
+        assert out.command == tr.command_v[k]
+        axis.watchdog.offer(out.command, axis.t_ns)
+        axis.step(axis.t_ns)
+    np.testing.assert_array_equal(pos, tr.position_m)
+    assert abs(pos[-1] - 0.1) < 0.02
+
+
+def test_closed_loop_with_a_supply_reservoir() -> None:
+    """A plant whose supply sags (a sixth state) runs in the batched and the scalar loop, from
+    the initial position or a 5-column x0 (reservoir charged); they agree."""
+    plant = NOMINAL.replace(supply_volume=2e-3, supply_conductance=2e-6)
+    prof = Profile.step(0.1)
+    bat = simulate_closed_loop(ControllerConfig(), [plant, NOMINAL], prof, 0.3)
+    tr = simulate_scalar(ControllerConfig(), plant, prof, 0.3)
+    np.testing.assert_allclose(tr.position_m, bat.position_m[:, 0], rtol=0, atol=1e-8)
+    ideal = simulate_scalar(ControllerConfig(), NOMINAL, prof, 0.3)
+    np.testing.assert_allclose(ideal.position_m, bat.position_m[:, 1], rtol=0, atol=1e-8)
+    assert np.max(np.abs(tr.position_m - ideal.position_m)) > 1e-5   # the sag shows
+    x0 = [0.0, 0.0, NOMINAL.P0, NOMINAL.P0, 0.0]
+    again = simulate_closed_loop(ControllerConfig(), plant, prof, 0.3, x0=x0)
+    np.testing.assert_array_equal(again.position_m[:, 0], bat.position_m[:, 0])
+
+
 def test_bad_arguments_raise_tuner_error() -> None:
     """Sizes, times, profiles, positions and options are checked."""
     with pytest.raises(TunerError, match='kind'):

@@ -1,7 +1,8 @@
 """What the ``plant_sim`` node decides, free of ROS (no ``rclpy`` import): its parameters
 (:mod:`.config`), the simulated axis with its command watchdog and its one-commander rule
-(:mod:`.axis`, :mod:`.watchdog`, :mod:`.commanders`), the lockstep clock (:mod:`.lockstep`)
-and the latency statistics (:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only
+(:mod:`.axis`, :mod:`.watchdog`, :mod:`.commanders`), the command and measurement delays
+(:mod:`.delays`), the lockstep clock (:mod:`.lockstep`) and the latency statistics
+(:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only
 translates messages, parameters and timers into calls of these classes; the rules are those
 of the driver contract in the package README.
 """
@@ -9,6 +10,7 @@ of the driver contract in the package README.
 from .axis import Sample, SimAxis
 from .commanders import CommanderGuard
 from .config import CLOCK_MODES, NODE_PARAMS, SENSOR_FIELDS, SimConfig, parameter_table
+from .delays import MAX_DELAY_STEPS, DelayLine
 from .latency import LatencyReport, LatencyStats
 from .lockstep import FREE_RUN_BURST, LOCKSTEP_TICK_S, Lockstep, Tick
 from .watchdog import CommandWatchdog
@@ -17,10 +19,12 @@ __all__ = [
     'CLOCK_MODES',
     'FREE_RUN_BURST',
     'LOCKSTEP_TICK_S',
+    'MAX_DELAY_STEPS',
     'NODE_PARAMS',
     'SENSOR_FIELDS',
     'CommandWatchdog',
     'CommanderGuard',
+    'DelayLine',
     'LatencyReport',
     'LatencyStats',
     'Lockstep',

@@ -2,8 +2,15 @@
 
 A :class:`~pneu_plant_sim.integrate.PlantStepper` with the driver contract around it: the
 command watchdog (:class:`~.watchdog.CommandWatchdog`), the disturbance step, the sensor model,
-the reset and the status of each published state (:class:`Sample`). Sim time ``t_ns`` [ns]
-counts the periods since the start (it keeps running forward over a reset).
+the command and measurement delays (:class:`~.delays.DelayLine`), the reset and the status of
+each published state (:class:`Sample`). Sim time ``t_ns`` [ns] counts the periods since the
+start (it keeps running forward over a reset).
+
+One period: :meth:`SimAxis.step` decides the command (watchdog, one-commander rule), puts it
+into the command delay line and holds the one that comes out over the period;
+:meth:`SimAxis.sample` measures the new state (sensor model) and puts it into the measurement
+delay line, and the one that comes out is published. The status flags are those of the
+period itself, not delayed.
 """
 
 from __future__ import annotations
@@ -13,9 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..integrate import PlantStepper
-from ..model import X, initial_state
+from ..model import N_STATE, X, initial_state
 from .commanders import CommanderGuard
 from .config import SimConfig
+from .delays import DelayLine
 from .watchdog import CommandWatchdog
 
 __all__ = ['Sample', 'SimAxis']
@@ -25,7 +33,8 @@ __all__ = ['Sample', 'SimAxis']
 class Sample:
     """One state to publish: the measured state and its status flags."""
 
-    #: measured state ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``
+    #: measured state ``[x [m], v [m/s], P1 [Pa abs], P2 [Pa abs], xv [m]]``, measured
+    #: ``measurement_delay_steps`` periods ago
     state: np.ndarray
     #: disturbance force in force [N]
     disturbance_force: float
@@ -38,6 +47,9 @@ class Sample:
     uncommanded: bool
     #: more than one commander: every command refused, valve closed
     commanders: bool = False
+    #: pressure at the valve's supply port, measured with ``state`` [Pa abs] (``Ps`` with the
+    #: ideal supply; the supply reservoir's pressure with one)
+    supply_pressure: float = float('nan')
 
 
 class SimAxis:
@@ -57,6 +69,11 @@ class SimAxis:
         self.watchdog = CommandWatchdog(round(config.watchdog_s * 1e9), config.params.u_max)
         self.commanders = CommanderGuard(round(config.commander_quiet_s * 1e9))
         self._rng = np.random.default_rng(int(config.noise_seed))
+        self._commands: DelayLine[float] = DelayLine(config.command_delay_steps, fill=0.0)
+        self._measured: DelayLine[tuple[np.ndarray, float]] = DelayLine(
+            config.measurement_delay_steps)
+        #: the voltage held over the last period [V] (after the command delay)
+        self.applied = 0.0
         self._sequence = 0
         self._reset_pending = False
         self.uncommanded = False
@@ -64,18 +81,22 @@ class SimAxis:
         self.resumed = False
 
     def reconfigure(self, config: SimConfig) -> None:
-        """Apply a new configuration from the next step, keeping the state and the time."""
+        """Apply a new configuration from the next step, keeping the state and the time (and
+        the values in the delay lines; a changed delay: :meth:`.delays.DelayLine.resize`)."""
         state = self.stepper.state
         self.config = config
         self.stepper = PlantStepper(config.params, dt=config.dt_s)
         self.stepper.reset(state)
         self.watchdog.configure(round(config.watchdog_s * 1e9), config.params.u_max)
         self.commanders.configure(round(config.commander_quiet_s * 1e9))
+        self._commands.resize(config.command_delay_steps)
+        self._measured.resize(config.measurement_delay_steps)
 
     def step(self, now_ns: int, publishers: int | None = None) -> None:
         """Advance one period with the command in force at ``now_ns`` (the driver's clock);
         ``publishers`` matched on ``valve_command`` (None: not known, the guard keeps its
-        state) decide whether any command is taken (:class:`~.commanders.CommanderGuard`)."""
+        state) decide whether any command is taken (:class:`~.commanders.CommanderGuard`).
+        The command so decided is held ``command_delay_steps`` periods later."""
         u = self.watchdog.command(now_ns)
         if publishers is not None:
             self.commanders.update(publishers, now_ns)
@@ -84,15 +105,19 @@ class SimAxis:
                 self._reset_pending = True  # the remaining controller restarts its filters
         if self.commanders.blocked:
             u = 0.0
+        self.applied = self._commands.push(u)
         fd = float(self.config.disturbance.force_at(self.t_ns * 1e-9))
-        self.stepper.step(u, fd)
+        self.stepper.step(self.applied, fd)
         self.t_ns += self.config.dt_ns
 
     def sample(self) -> Sample:
-        """The state to publish now; the one-shot reset and uncommanded flags are consumed."""
+        """The state to publish now: the state measured ``measurement_delay_steps`` periods ago
+        (measured now, published then); the one-shot reset and uncommanded flags are
+        consumed."""
         s = self.stepper.state
         if self.config.sensor.noisy:
             s = self.config.sensor.apply(s, self._rng)
+        s, supply = self._measured.push((s[:N_STATE], self.stepper.supply_pressure))
         self._sequence += 1
         out = Sample(
             state=s,
@@ -101,13 +126,15 @@ class SimAxis:
             refused=self.watchdog.refused,
             end_stop=bool(abs(s[X]) >= self.config.params.x_stop - 1e-12),
             reset=self._reset_pending, uncommanded=self.uncommanded,
-            commanders=self.commanders.blocked)
+            commanders=self.commanders.blocked, supply_pressure=supply)
         self._reset_pending = False
         self.uncommanded = False
         return out
 
     def reset(self, now_ns: int) -> int:
-        """Back to ``initial_position`` at rest, chambers at P0, valve closed.
+        """Back to ``initial_position`` at rest, chambers at P0, valve closed, a supply
+        reservoir charged to ``Ps``; the command delay line holds 0 V again and the
+        measurement delay line is emptied (no state from before the reset is published).
 
         In lockstep the reset state is the state of the next period (``t_ns`` advances one
         period), so that a command still in flight for the old state carries an old stamp.
@@ -119,6 +146,8 @@ class SimAxis:
         """
         cfg = self.config
         self.stepper.reset(initial_state(cfg.params, float(cfg.initial_position)))
+        self._commands.clear()
+        self._measured.clear()
         self._reset_pending = True
         if cfg.lockstep:
             self.t_ns += cfg.dt_ns

@@ -4,6 +4,10 @@
 :func:`parameter_table` adds one ``plant.<field>`` per :class:`~pneu_plant_sim.params.
 PlantParams` field and one ``noise.<field>`` per :class:`~pneu_plant_sim.sensor.SensorModel`
 field. :meth:`SimConfig.from_values` checks a full set of values and builds the records.
+
+The delays ``measurement_delay_steps`` and ``command_delay_steps`` are whole control periods
+(integers, :mod:`.delays`), the same ``command_delay_steps`` as the offline closed loop of the
+tuner (``ca_tuner.scoring.closed_loop``).
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ from ..params import (
     FRICTION_FIELDS,
     PARAM_RANGES,
     PARAM_UNITS,
+    SUPPLY_FIELDS,
     VALVE_EFFECT_FIELDS,
     PlantParams,
 )
 from ..sensor import SensorModel
+from .delays import MAX_DELAY_STEPS
 
 __all__ = ['CLOCK_MODES', 'NODE_PARAMS', 'SENSOR_FIELDS', 'SimConfig', 'parameter_table']
 
@@ -44,6 +50,15 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
     'disturbance_time_s': (0.0, (0.0, 1e6), 'disturbance step time, sim clock since start [s]'),
     'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
     'noise_seed': (0, (0, 2**31 - 1), 'seed of the sensor noise'),
+    'measurement_delay_steps': (0, (0, MAX_DELAY_STEPS),
+                                'measurement delay: the state published at period k is the one '
+                                'measured at k - N (sensor, converter and bus latency; reset by '
+                                '~/reset) [control periods]'),
+    'command_delay_steps': (0, (0, MAX_DELAY_STEPS),
+                            'command delay: a valve command taken at period k is applied over '
+                            'period k + N, 0 V before (valve dead time, driver latency; as the '
+                            "offline loop's command_delay_steps; reset by ~/reset) [control "
+                            'periods]'),
     'frame_id': ('axis', None, 'frame_id of the published states'),
     'latency_report_period_s': (0.0, (0.0, 3600.0),
                                 'real time: log command latency (arrival - stamp of the state '
@@ -71,7 +86,8 @@ def parameter_table() -> Iterator[tuple[str, Any, tuple[float, float] | None, st
     nominal = PlantParams.nominal()
     for name in FIELD_NAMES:
         effect = (' (optional effect, off by default: package README, "Optional plant '
-                  'effects")' if name in FRICTION_FIELDS + VALVE_EFFECT_FIELDS else '')
+                  'effects")' if name in FRICTION_FIELDS + VALVE_EFFECT_FIELDS + SUPPLY_FIELDS
+                  else '')
         yield (f'plant.{name}', float(getattr(nominal, name)), PARAM_RANGES[name],
                f'plant parameter {name} [{PARAM_UNITS[name]}]{effect}')
     for name in SENSOR_FIELDS:
@@ -89,6 +105,8 @@ class SimConfig:
     commander_quiet_s: float
     initial_position: float
     noise_seed: int
+    measurement_delay_steps: int
+    command_delay_steps: int
     frame_id: str
     latency_report_period_s: float
     lockstep_max_rtf: float
@@ -124,8 +142,11 @@ class SimConfig:
         mode = values['clock_mode']
         if mode not in CLOCK_MODES:
             raise PlantError(f'clock_mode = {mode!r} must be one of {CLOCK_MODES}')
-        for name, (_, rng, _) in NODE_PARAMS.items():
+        for name, (default, rng, _) in NODE_PARAMS.items():
             value = values[name]
+            if isinstance(default, int) and (isinstance(value, bool)
+                                             or not isinstance(value, int)):
+                raise PlantError(f'{name} = {value!r} must be an integer')
             if rng is not None and not (isinstance(value, (int, float))
                                         and math.isfinite(value) and rng[0] <= value <= rng[1]):
                 raise PlantError(f'{name} = {value!r} is outside [{rng[0]}, {rng[1]}]')
