@@ -24,24 +24,24 @@ ITERATIONS = 1
 N_EPISODES = POPULATION * (ITERATIONS + 1)
 
 
-def _bring_up(spawn: Any, ns: str = '') -> None:
+def _bring_up(spawn: Any, ns: str = '', plant_args: tuple[str, ...] = ()) -> None:
     """plant_sim + controller in lockstep; a namespaced pair gets its own sim clock."""
     remap = ['-r', f'__ns:={ns}', '-r', f'/clock:={ns}/clock'] if ns else []
     tag = ns.strip('/') or 'root'
     spawn.start('pneu_plant_sim', 'plant_sim',
                 ['--ros-args', *remap, '-p', 'clock_mode:=lockstep',
-                 '-p', 'lockstep_max_rtf:=1.0'], label=f'plant_sim_{tag}')
+                 '-p', 'lockstep_max_rtf:=1.0', *plant_args], label=f'plant_sim_{tag}')
     spawn.start('it2flc_controller', 'controller',
                 ['--ros-args', *remap, '-p', 'use_sim_time:=true'], label=f'controller_{tag}')
 
 
-def _run_tuner(spawn: Any, out: Path, namespaces: list[str], timeout_s: float = 150.0
-               ) -> dict[str, Any]:
+def _run_tuner(spawn: Any, out: Path, namespaces: list[str], timeout_s: float = 150.0,
+               extra: tuple[str, ...] = ()) -> dict[str, Any]:
     ns_list = '[' + ', '.join(f"'{ns}'" for ns in namespaces) + ']'
     proc = spawn.start('ca_tuner', 'tuner', [
         '--ros-args', '-p', f'namespaces:={ns_list}', '-p', f'output_dir:={out}',
         '-p', f'population:={POPULATION}', '-p', f'iterations:={ITERATIONS}', '-p', 'seed:=3',
-        '-p', 'hold_s:=0.1', '-p', 'episode_s:=0.5', '-p', 'axis_timeout_s:=60.0'],
+        '-p', 'hold_s:=0.1', '-p', 'episode_s:=0.5', '-p', 'axis_timeout_s:=60.0', *extra],
         label='tuner')
     try:
         rc = proc.wait(timeout_s)
@@ -118,6 +118,28 @@ def _check_applied(probe: Any, summary: dict[str, Any], out: Path, namespaces: l
     params = load_params_yaml(out / 'controller.yaml')
     assert {k: params[k] for k in best} == best
     assert set(params) <= _controller_names(probe, namespaces[0])
+
+
+def test_tuner_node_without_a_reset_service(spawn: Any, probe: Any, tmp_path: Path) -> None:
+    """The sim with its reset switched off (``reset_service:=false``, as a real driver): every
+    episode returns to the start under the incumbent's gains, rests there (the rest
+    criterion), then steps; the run completes with every episode scored from its bag, and the
+    summary reports the axis as reset-free with the episodes' wall times."""
+    _bring_up(spawn, plant_args=('-p', 'reset_service:=false'))
+    out = tmp_path / 'run'
+    summary = _run_tuner(spawn, out, [''], timeout_s=240.0,
+                         extra=('-p', 'settle_timeout_s:=10.0', '-p', 'rest_time_s:=0.1'))
+    assert not probe.node.get_service_names_and_types_by_node('plant_sim', '/') or all(
+        not name.endswith('/reset')
+        for name, _ in probe.node.get_service_names_and_types_by_node('plant_sim', '/'))
+    assert summary['reset_free'] == [True]
+    _check_result(summary, out)
+    _check_bags_score_as_logged(summary)
+    walls = summary['episode_wall_s']
+    assert walls['n'] == N_EPISODES and 0.0 < walls['median'] <= walls['max']
+    log = spawn.log('tuner')
+    assert 'plant reset' not in log
+    _check_applied(probe, summary, out, [''])
 
 
 def test_tuner_node_one_axis(spawn: Any, probe: Any, tmp_path: Path) -> None:

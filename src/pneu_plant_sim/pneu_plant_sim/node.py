@@ -64,7 +64,8 @@ class PlantSimNode(Node):
         self._state_pub = self.create_publisher(ActuatorState, 'state', 10)
         self._cmd_sub = self.create_subscription(ValveCommand, 'valve_command',
                                                  self._on_command, qos_profile_sensor_data)
-        self.create_service(Reset, '~/reset', self._on_reset)
+        if cfg.reset_service:  # a real driver has none (the tuner then runs reset-free)
+            self.create_service(Reset, '~/reset', self._on_reset)
         self._msg = ActuatorState()
         self._conflict_log = 0.0
         self._msg.header.frame_id = str(cfg.frame_id)

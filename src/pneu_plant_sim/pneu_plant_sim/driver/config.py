@@ -59,6 +59,9 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
                             'period k + N, 0 V before (valve dead time, driver latency; as the '
                             "offline loop's command_delay_steps; reset by ~/reset) [control "
                             'periods]'),
+    'reset_service': (True, None, 'offer the ~/reset service (false: none, as on a real '
+                                  'driver: e.g. to run the tuner\'s reset-free episodes on the '
+                                  'sim; fixed at start)'),
     'frame_id': ('axis', None, 'frame_id of the published states'),
     'latency_report_period_s': (0.0, (0.0, 3600.0),
                                 'real time: log command latency (arrival - stamp of the state '
@@ -76,7 +79,7 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
 SENSOR_FIELDS: tuple[str, ...] = tuple(SensorModel.__dataclass_fields__)
 CLOCK_MODES = ('realtime', 'lockstep')
 #: parameters that cannot change while the node runs
-FIXED_PARAMS = ('clock_mode', 'rate_hz')
+FIXED_PARAMS = ('clock_mode', 'rate_hz', 'reset_service')
 
 
 def parameter_table() -> Iterator[tuple[str, Any, tuple[float, float] | None, str]]:
@@ -107,6 +110,7 @@ class SimConfig:
     noise_seed: int
     measurement_delay_steps: int
     command_delay_steps: int
+    reset_service: bool
     frame_id: str
     latency_report_period_s: float
     lockstep_max_rtf: float
@@ -144,6 +148,10 @@ class SimConfig:
             raise PlantError(f'clock_mode = {mode!r} must be one of {CLOCK_MODES}')
         for name, (default, rng, _) in NODE_PARAMS.items():
             value = values[name]
+            if isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise PlantError(f'{name} = {value!r} must be true or false')
+                continue
             if isinstance(default, int) and (isinstance(value, bool)
                                              or not isinstance(value, int)):
                 raise PlantError(f'{name} = {value!r} must be an integer')
