@@ -19,17 +19,18 @@ from typing import Any
 
 from ca_tuner.errors import TunerError
 
-__all__ = ['is_controller_params_file', 'preset_for']
+__all__ = ['is_controller_params_file', 'preset_for', 'read_param_file']
 
 #: Top-level keys (node names) of a parameter file that address the controller node.
 _CONTROLLER_KEYS = ('controller', '/**')
 
 
-def _read(path: Path) -> dict[str, Any]:
+def read_param_file(path: str | Path) -> dict[str, Any]:
+    """The mapping a ROS 2 parameter file holds (TunerError naming the file otherwise)."""
     import yaml
 
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as err:
         msg = f'cannot read parameter file {str(path)!r}: {err}'
         raise TunerError(msg) from err
@@ -42,7 +43,7 @@ def _read(path: Path) -> dict[str, Any]:
 def is_controller_params_file(path: str | Path) -> bool:
     """Whether ``path`` is a parameter file of the ``controller`` node: a single top-level
     key ``controller``, ``/<ns>/controller`` or ``/**`` holding ``ros__parameters``."""
-    data = _read(Path(path))
+    data = read_param_file(path)
     if len(data) != 1:
         return False
     key, entry = next(iter(data.items()))

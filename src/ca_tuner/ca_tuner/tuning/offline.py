@@ -65,6 +65,7 @@ from ca_tuner.optim.trust import (
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
 from ca_tuner.scoring.margins import MarginLimits
+from ca_tuner.scoring.presets import read_param_file
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline_plots import plot_run
 from ca_tuner.tuning.warm_start import warm_start_point
@@ -136,17 +137,7 @@ def load_params_yaml(path: str | Path) -> dict[str, Any]:
     Accepts ``{node: {ros__parameters: {...}}}`` under any key (``/**``, ``controller``,
     ``/ns/controller``) and a plain ``{name: value}`` mapping.
     """
-    import yaml
-
-    try:
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError) as err:
-        msg = f'cannot read parameter file {str(path)!r}: {err}'
-        raise TunerError(msg) from err
-    if not isinstance(data, dict):
-        msg = f'parameter file {str(path)!r} does not hold a mapping'
-        raise TunerError(msg)
+    data = read_param_file(path)
     for value in data.values():
         if isinstance(value, dict) and isinstance(value.get('ros__parameters'), dict):
             return dict(value['ros__parameters'])
