@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help='saturation share penalty weight [s] (default %(default)s)')
     p.add_argument('--w-sse', type=float, default=w.sse,
                    help='steady-state error penalty weight [s] (default %(default)s)')
+    p.add_argument('--noisy-episodes', action='store_true',
+                   help='score every evaluation as a noisy rig episode (EpisodeNoise defaults: '
+                        '1 um position steps, 300 Pa pressure noise, a load step within +-15 N '
+                        'at a random time, start within +-5 mm), seeded by --seed; the result '
+                        'also gives the best gains\' noise-free cost')
     p.add_argument('--stop-after', type=int, default=None, metavar='N',
                    help='stop after N generations in this invocation, keep the checkpoint '
                         '(continue with --resume)')

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from ca_tuner.optim.ca import PENALTY_COST, STATE_VERSION, CulturalAlgorithm, optimize
     from ca_tuner.optim.cma import CMAES
     from ca_tuner.optim.methods import METHODS, make_solver, solver_from_state
+    from ca_tuner.optim.reevaluation import IncumbentReevaluation
     from ca_tuner.optim.space import (
         DEFAULT_IT2FLC_BOUNDS,
         SearchSpace,
@@ -37,6 +38,7 @@ _EXPORTS = {
     'CMAES': 'ca_tuner.optim.cma',
     'CulturalAlgorithm': 'ca_tuner.optim.ca',
     'DifferentialEvolution': 'ca_tuner.optim.baselines',
+    'IncumbentReevaluation': 'ca_tuner.optim.reevaluation',
     'METHODS': 'ca_tuner.optim.methods',
     'RandomSearch': 'ca_tuner.optim.baselines',
     'make_solver': 'ca_tuner.optim.methods',
@@ -56,9 +58,9 @@ _EXPORTS = {
 }
 
 __all__ = ['CMAES', 'METHODS', 'BayesianOptimization', 'CulturalAlgorithm',
-           'DEFAULT_IT2FLC_BOUNDS', 'DifferentialEvolution', 'PENALTY_COST', 'RandomSearch',
-           'STATE_VERSION', 'SearchSpace', 'TrustRegion', 'TrustRegionSolver', 'Variable',
-           'de_search', 'default_it2flc_space', 'make_solver', 'optimize', 'random_search',
-           'solver_from_state', 'warm_start_solver']
+           'DEFAULT_IT2FLC_BOUNDS', 'DifferentialEvolution', 'IncumbentReevaluation',
+           'PENALTY_COST', 'RandomSearch', 'STATE_VERSION', 'SearchSpace', 'TrustRegion',
+           'TrustRegionSolver', 'Variable', 'de_search', 'default_it2flc_space', 'make_solver',
+           'optimize', 'random_search', 'solver_from_state', 'warm_start_solver']
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

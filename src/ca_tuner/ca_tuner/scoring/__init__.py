@@ -41,6 +41,7 @@ if TYPE_CHECKING:
         margins_of_tf,
     )
     from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
+    from ca_tuner.scoring.noise import EpisodeNoise, rig_sensor
     from ca_tuner.scoring.presets import (
         is_controller_params_file,
         preset_for,
@@ -53,6 +54,7 @@ _EXPORTS = {
     'CostEvaluation': 'ca_tuner.scoring.cost',
     'CostWeights': 'ca_tuner.scoring.cost',
     'DEFAULT_FAILURE_COST': 'ca_tuner.scoring.cost',
+    'EpisodeNoise': 'ca_tuner.scoring.noise',
     'MODES': 'ca_tuner.scoring.cost',
     'MarginLimits': 'ca_tuner.scoring.margins',
     'Profile': 'ca_tuner.scoring.profile',
@@ -68,6 +70,7 @@ _EXPORTS = {
     'pair_members': 'ca_tuner.scoring.closed_loop',
     'preset_for': 'ca_tuner.scoring.presets',
     'resolve_variable': 'ca_tuner.scoring.cost',
+    'rig_sensor': 'ca_tuner.scoring.noise',
     'simulate_closed_loop': 'ca_tuner.scoring.closed_loop',
     'simulate_scalar': 'ca_tuner.scoring.closed_loop',
     'step_metrics': 'ca_tuner.scoring.metrics',
@@ -76,10 +79,10 @@ _EXPORTS = {
 }
 
 __all__ = ['BatchCost', 'ClosedLoopResult', 'CostEvaluation', 'CostWeights',
-           'DEFAULT_FAILURE_COST', 'MODES', 'MarginLimits', 'Profile', 'aggregate',
-           'is_controller_params_file', 'linearize_controller',
-           'loop_margins', 'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants',
-           'margins_of_tf', 'pair_members', 'preset_for', 'resolve_variable',
+           'DEFAULT_FAILURE_COST', 'EpisodeNoise', 'MODES', 'MarginLimits', 'Profile',
+           'aggregate', 'is_controller_params_file', 'linearize_controller', 'loop_margins',
+           'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants', 'margins_of_tf',
+           'pair_members', 'preset_for', 'resolve_variable', 'rig_sensor',
            'simulate_closed_loop', 'simulate_scalar', 'step_metrics', 'tracking_metrics',
            'trajectory_cost']
 

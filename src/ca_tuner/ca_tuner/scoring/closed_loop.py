@@ -49,7 +49,7 @@ tests check that both batched engines agree with it.
 This module is longer than 400 lines: one concept (the closed loop), two engines that the tests
 compare sample for sample, kept side by side so that they stay alike.
 
-Length: about 490 lines, 55 of them the description above; the batched and the scalar loop stay
+Length: about 510 lines, 55 of them the description above; the batched and the scalar loop stay
 together because the scalar one is the reference the batched one is tested against, period by
 period.
 """
@@ -210,6 +210,19 @@ def _initial_states(batch: ParamArrays, initial_position: ArrayLike | None,
         raise TunerError(*err.args) from err
 
 
+def _member_forces(disturbance: Disturbance | Sequence[Disturbance] | None, t: Array,
+                   b: int) -> Array | None:
+    """The forces ``(N + 1, B)`` [N] of one disturbance per member; None for a single one."""
+    if disturbance is None or isinstance(disturbance, Disturbance):
+        return None
+    items = list(disturbance)
+    if len(items) != b or not all(isinstance(d, Disturbance) for d in items):
+        msg = (f'disturbance must be a Disturbance or a sequence of {b} Disturbance records '
+               f'(one per member), got {len(items)} items')
+        raise TunerError(msg)
+    return np.ascontiguousarray(np.column_stack([d.force_at(t) for d in items]))
+
+
 def _check_delay(command_delay_steps: int) -> int:
     d = command_delay_steps
     if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
@@ -242,7 +255,7 @@ def simulate_closed_loop(
     t_end_s: float,
     dt_s: float = 1.0e-3,
     *,
-    disturbance: Disturbance | None = None,
+    disturbance: Disturbance | Sequence[Disturbance] | None = None,
     initial_position: ArrayLike | None = None,
     x0: ArrayLike | None = None,
     sensor: SensorModel | None = None,
@@ -267,8 +280,9 @@ def simulate_closed_loop(
         Duration [s]; ``N = round(t_end_s / dt_s)`` periods, ``N + 1`` samples.
     dt_s : float
         Control period [s] (the ROS loop's 1 ms by default).
-    disturbance : Disturbance, optional
-        Step force [N] on every member, sampled at the start of each period.
+    disturbance : Disturbance or sequence of Disturbance (B,), optional
+        Step force [N] on every member, or one per member, sampled at the start of each
+        period.
     initial_position : float or array_like (B,), optional
         Initial piston position(s) [m] at rest, chambers at P0; default each set's
         ``x_init``.
@@ -345,7 +359,10 @@ def simulate_closed_loop(
     x_init = x[:, X].copy()
     t = cast(Array, np.arange(n_per + 1) * dt_s)  # int64 * float: float64
     t_list = t.tolist()
-    fd_t = (np.zeros(n_per + 1) if disturbance is None else disturbance.force_at(t)).tolist()
+    # one force for every member (a list of floats), or one per member ((N + 1, B) array)
+    fd_members = _member_forces(disturbance, t, b)
+    single = disturbance if isinstance(disturbance, Disturbance) else None
+    fd_t = (np.zeros(n_per + 1) if single is None else single.force_at(t)).tolist()
     fd = np.zeros(b)
     gen = None
     if sensor is not None:
@@ -387,7 +404,9 @@ def simulate_closed_loop(
         else:
             rec_y[k] = y_true  # type: ignore[index]
         if k < n_per:
-            if fd_t[k] != fd_now:
+            if fd_members is not None:
+                fd[:] = fd_members[k]
+            elif fd_t[k] != fd_now:
                 fd_now = fd_t[k]
                 fd[:] = fd_now
             if delay:

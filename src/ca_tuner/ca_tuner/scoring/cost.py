@@ -41,6 +41,15 @@ finite, above any trajectory cost, below a failure, and larger for a larger viol
 member costs stay the trajectory costs; :attr:`CostEvaluation.margin_penalty` holds the
 penalties. Without the option nothing is linearized and every cost is what it was.
 
+**Noisy episodes** (``make_cost(..., noise=EpisodeNoise(...))``, off by default): every member
+of every call gets its own sensor noise, load step and start position, drawn from the seeded
+stream of :class:`~ca_tuner.scoring.noise.EpisodeNoise` (call ``c`` of the cost draws from
+``SeedSequence(seed, spawn_key=(c,))``, :attr:`BatchCost.noise_calls` counts them), and the
+trajectory is scored on the measured position, as a rig's bag is. So a run is reproducible
+from its seed, while the same gains scored twice differ like two episodes on a rig (spread of
+the default gains in :mod:`ca_tuner.scoring.noise`). :meth:`BatchCost.without_noise` is the
+same cost without it. Without the option no noise is drawn and every cost is what it was.
+
 :func:`make_cost` maps decision variables by name to :class:`ControllerConfig` fields
 (case-insensitive: ``'Kp'`` -> ``kp``; ``'e_sigma_upper[1]'`` one element of a tuple field;
 ``'e_sigma_upper'`` every element) and evaluates the whole population times the plants in one
@@ -49,7 +58,7 @@ batched closed-loop run (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loo
 This module is longer than 400 lines: one concept (the tuning cost, from trajectory metrics
 to the batched cost over a population and a set of plants), most of it docstrings with units.
 
-Length: about 550 lines, 60 of them the definition above; the per-trajectory cost, the aggregation
+Length: about 610 lines, 70 of them the definition above; the per-trajectory cost, the aggregation
 over plants, the margin penalty and the batched cost object are one definition of "the cost" and
 are read together.
 """
@@ -73,6 +82,7 @@ from ca_tuner.scoring.closed_loop import ClosedLoopResult, Engine, simulate_clos
 from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
 from ca_tuner.scoring.margins import margin_plants as default_margin_plants
 from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.noise import EpisodeNoise
 from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from it2flc_controller.errors import FuzzyError
@@ -325,6 +335,11 @@ class BatchCost:
         Margin constraints (None: off).
     margin_plants : list of (name, PlantParams)
         Plants of the margin constraints, the nominal one first.
+    noise : EpisodeNoise or None
+        Noisy episodes (None: off; module docstring).
+    noise_calls : int
+        Calls that drew noise so far (the index of the next call's stream); set it to
+        resume a noisy run.
     nfev : int
         Candidates evaluated so far.
     sim_wall_s, metrics_wall_s, margins_wall_s : float
@@ -343,6 +358,8 @@ class BatchCost:
     engine: Engine = 'auto'
     margin_limits: MarginLimits | None = None
     margin_plants: list[tuple[str, PlantParams]] = field(default_factory=list)
+    noise: EpisodeNoise | None = None
+    noise_calls: int = 0
     nfev: int = 0
     sim_wall_s: float = 0.0
     metrics_wall_s: float = 0.0
@@ -421,16 +438,19 @@ class BatchCost:
         if valid:
             # valid: the indices of the configs that are not None
             cfgs = cast(list[ControllerConfig], [configs[i] for i in valid for _ in range(p)])
+            noisy = self._noise_kw(k, valid)
             t0 = time.perf_counter()
             result = simulate_closed_loop(cfgs, self._params(len(valid)), self.profile,
                                           self.t_end_s, self.dt_s, engine=self.engine,
-                                          record='full' if keep_result else 'minimal')
+                                          record='full' if keep_result else 'minimal',
+                                          **noisy)
             t1 = time.perf_counter()
+            scored = result.measured_m if noisy else result.position_m
             run_s = float(result.t_s[-1] - result.t_s[0])
             for a, i in enumerate(valid):
                 for j in range(p):
                     b = a * p + j
-                    y = result.position_m[:, b]
+                    y = scored[:, b]
                     u = result.command_v[:, b]
                     finite = bool(np.all(np.isfinite(y)) and np.all(np.isfinite(u)))
                     m = step_metrics(result.t_s, result.setpoint_m[:, b], y, u,
@@ -453,6 +473,35 @@ class BatchCost:
         self.nfev += k
         return CostEvaluation(X, cost, member, failed, metrics, configs,
                               result if keep_result else None, margin_penalty=penalty)
+
+    def _noise_kw(self, k: int, valid: list[int]) -> dict[str, Any]:
+        """Keywords of the closed loop for the noise of this call (empty without noise).
+
+        The noise is drawn for all ``k * P`` members, so a candidate's draw does not depend on
+        which other candidates are valid; the members of the valid ones are used.
+        """
+        if self.noise is None:
+            return {}
+        p = len(self.plants)
+        x_init = np.tile([pl.x_init for pl in self.plants], k)
+        draw = self.noise.draw(self.noise_calls, x_init, self.t_end_s)
+        self.noise_calls += 1
+        members = [i * p + j for i in valid for j in range(p)]
+        return {'initial_position': draw.start_m[members],
+                'disturbance': [draw.disturbances[m] for m in members],
+                'sensor': self.noise.sensor if self.noise.sensor.noisy else None,
+                'rng': draw.rng}
+
+    def without_noise(self) -> BatchCost:
+        """The same cost without noisy episodes (fresh counters); ``self`` if it has none."""
+        if self.noise is None:
+            return self
+        return BatchCost(space=self.space, base_config=self.base_config,
+                         plant_names=list(self.plant_names), plants=list(self.plants),
+                         profile=self.profile, t_end_s=self.t_end_s, mode=self.mode,
+                         weights=self.weights, dt_s=self.dt_s, engine=self.engine,
+                         margin_limits=self.margin_limits,
+                         margin_plants=list(self.margin_plants))
 
     def _step_time(self, result: ClosedLoopResult) -> float | None:
         t0 = self.profile.time
@@ -478,6 +527,7 @@ def make_cost(
     engine: Engine = 'auto',
     margin_limits: MarginLimits | None = None,
     margin_plants: Sequence[tuple[str, PlantParams]] | None = None,
+    noise: EpisodeNoise | None = None,
 ) -> BatchCost:
     """Batched cost of controller candidates over one or several plants.
 
@@ -509,6 +559,9 @@ def make_cost(
     margin_plants : sequence of (name, PlantParams), optional
         Plants of the margin constraints, the nominal one first (default
         :func:`ca_tuner.scoring.margins.margin_plants`: nominal and the 32 corners).
+    noise : EpisodeNoise, optional
+        Noisy episodes (module docstring): fresh sensor noise, load step and start position
+        for every member of every call, from the seeded stream; default None: off.
 
     Returns
     -------
@@ -548,7 +601,11 @@ def make_cost(
                     and isinstance(item[1], PlantParams)):
                 msg = f'margin_plants[{i}]={item!r} is not a (name, PlantParams) pair'
                 raise TunerError(msg)
+    if noise is not None and not isinstance(noise, EpisodeNoise):
+        msg = f'noise must be EpisodeNoise or None, got {noise!r}'
+        raise TunerError(msg)
     return BatchCost(space=space, base_config=base, plant_names=names, plants=plist,
                      profile=prof, t_end_s=float(t_end_s), mode=mode,
                      weights=CostWeights() if weights is None else weights, dt_s=float(dt_s),
-                     engine=engine, margin_limits=margin_limits, margin_plants=mplants)
+                     engine=engine, margin_limits=margin_limits, margin_plants=mplants,
+                     noise=noise)

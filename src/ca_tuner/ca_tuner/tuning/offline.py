@@ -65,6 +65,7 @@ from ca_tuner.optim.trust import (
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
 from ca_tuner.scoring.margins import MarginLimits
+from ca_tuner.scoring.noise import EpisodeNoise
 from ca_tuner.scoring.presets import read_param_file
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline_plots import plot_run
@@ -184,7 +185,7 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
 RUN_KEYS = ('controller_type', 'mode', 'method', 'population', 'iterations', 'alpha', 'beta',
             'acceptance', 'seed', 'step', 't_end', 'bounds', 'vars', 'base_params',
             'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse',
-            'warm_start', 'trust_region', 'trust_widen', 'margins')
+            'warm_start', 'trust_region', 'trust_widen', 'margins', 'noisy_episodes')
 
 
 class OfflineSetup:
@@ -241,9 +242,11 @@ class OfflineSetup:
                                   saturation=s['w_saturation'], sse=s['w_sse'])
         self.profile = Profile.step(s['step'])
         limits = MarginLimits() if s.get('margins') else None
+        # --noisy-episodes: rig-like noise drawn per evaluation, seeded by --seed
+        self.noise = EpisodeNoise(seed=int(s['seed'])) if s.get('noisy_episodes') else None
         self.cost: BatchCost = make_cost(self.space, self.base, profile=self.profile,
                                          t_end_s=s['t_end'], mode=s['mode'], weights=weights,
-                                         margin_limits=limits)
+                                         margin_limits=limits, noise=self.noise)
         self.nominal_cost: BatchCost | None = None
         if s['mode'] != 'nominal':
             self.nominal_cost = make_cost(self.space, self.base, profile=self.profile,
@@ -341,6 +344,8 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
             if base_params is None:
                 base_params = dict(warm_params)
     setup = OfflineSetup(settings, base_params, warm_params)
+    if resume:  # the noise stream continues where the checkpoint left it
+        setup.cost.noise_calls = int(ckpt.get('noise_calls', 0))
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -377,7 +382,7 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
                 'base_params': base_params, 'warm_start_params': warm_params,
                 'generations': generations,
                 'ca_wall_s': wall_before + time.perf_counter() - t_ca,
-                'ca': solver.state_dict()}
+                'noise_calls': setup.cost.noise_calls, 'ca': solver.state_dict()}
         write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
         done_here += 1
         if bar is not None:
@@ -424,8 +429,8 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
         baselines['de'] = _result_dict(de, time.perf_counter() - t0)
     baselines_wall = time.perf_counter() - t_base
 
-    # Final evaluation of the best and of the starting (base) gains.
-    ev = cost.evaluate(np.vstack([result.x, setup.x_base]), keep_result=True)
+    # Final evaluation of the best and of the starting (base) gains, noise-free.
+    ev = cost.without_noise().evaluate(np.vstack([result.x, setup.x_base]), keep_result=True)
     best_cfg = ev.configs[0]
     assert best_cfg is not None  # the best has a finite cost, so a valid config
     per_plant = {name: (m.to_dict() if m is not None else None)
@@ -446,7 +451,9 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
         'base_config': setup.base.to_params(),
         'generations': generations,
         'method': setup.method,
-        'best': {'x': result.x_dict, 'cost': result.fun, 'nfev': result.nfev,
+        'noise': None if setup.noise is None else setup.noise.to_dict(),
+        'best': {'x': result.x_dict, 'cost': result.fun, 'cost_noise_free': float(ev.cost[0]),
+                 'nfev': result.nfev,
                  'nit': result.nit, 'message': result.message,
                  'config': best_cfg.to_params(),
                  'metrics_nominal': None if m_nom is None else m_nom.to_dict(),
@@ -474,7 +481,8 @@ def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: Tu
                                f'--params-file {out / "controller.yaml"}'))
     if plots:
         plot_run(out, generations, baselines, ev, ev_nom, setup)
-    print(f'tune_offline: {setup.method} {settings["mode"]} cost {result.fun:.6g} '
+    noisy = '' if setup.noise is None else f' (noisy; noise-free {ev.cost[0]:.6g})'
+    print(f'tune_offline: {setup.method} {settings["mode"]} cost {result.fun:.6g}{noisy} '
           f'(start {ev.cost[1]:.6g}, '
           f'x{improvement:.3g}) {gains}; wrote {out}', file=sys.stderr)
 

@@ -225,6 +225,23 @@ def test_closed_loop_with_a_supply_reservoir() -> None:
     x0 = [0.0, 0.0, NOMINAL.P0, NOMINAL.P0, 0.0]
     again = simulate_closed_loop(ControllerConfig(), plant, prof, 0.3, x0=x0)
     np.testing.assert_array_equal(again.position_m[:, 0], bat.position_m[:, 0])
+def test_one_disturbance_per_member_equals_each_member_alone() -> None:
+    """A sequence of B disturbances gives member b the run it has with disturbance b alone
+    (bit for bit: the members of a batch do not interact); a shared one is the old path."""
+    cfgs = [ControllerConfig(), ControllerConfig(kp=8.0), ControllerConfig(ka=12.0)]
+    dists = [Disturbance(0.1, 30.0), Disturbance(0.0, -15.0), Disturbance(0.25, 0.0)]
+    prof = Profile.step(0.1)
+    res = simulate_closed_loop(cfgs, NOMINAL, prof, 0.4, disturbance=dists)
+    for b, (c, d) in enumerate(zip(cfgs, dists)):
+        alone = simulate_closed_loop([c], NOMINAL, prof, 0.4, disturbance=d)
+        np.testing.assert_array_equal(res.position_m[:, b], alone.position_m[:, 0])
+        np.testing.assert_array_equal(res.command_v[:, b], alone.command_v[:, 0])
+    shared = simulate_closed_loop(cfgs, NOMINAL, prof, 0.4, disturbance=dists[0])
+    same = simulate_closed_loop(cfgs, NOMINAL, prof, 0.4, disturbance=[dists[0]] * 3)
+    np.testing.assert_array_equal(shared.position_m, same.position_m)
+    assert not np.array_equal(res.position_m[:, 1], shared.position_m[:, 1])
+    with pytest.raises(TunerError, match='sequence of 3 Disturbance records.*got 2 items'):
+        simulate_closed_loop(cfgs, NOMINAL, prof, 0.1, disturbance=dists[:2])
 
 
 def test_bad_arguments_raise_tuner_error() -> None:
