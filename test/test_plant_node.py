@@ -160,10 +160,13 @@ def test_watchdog_and_refused_commands_close_the_valve(spawn, probe) -> None:
     probe.wait_until(lambda: pub.get_subscription_count() > 0, 10.0, 'plant subscription')
     for bad in (float('nan'), float('inf'), 25.0):
         last.clear()
-        for _ in range(20):
+
+        # published until the plant says it refused one: the first samples may go out before
+        # the plant has matched this publisher (the subscription count is the publisher's view)
+        def refused(bad: float = bad) -> bool:
             pub.publish(ValveCommand(voltage=bad))
-        probe.wait_until(lambda: any(m.status & ActuatorState.STATUS_COMMAND_REFUSED
-                                     for m in last), 5.0, f'refusal of {bad}')
+            return any(m.status & ActuatorState.STATUS_COMMAND_REFUSED for m in last)
+        probe.wait_until(refused, 5.0, f'refusal of {bad}')
         assert all(abs(m.spool_position) < 1e-12 for m in last)
     # a valid command stream opens the valve and clears both bits
     def good() -> bool:
