@@ -43,7 +43,7 @@ from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
 from pneu_plant_sim.disturbance import Disturbance
-from pneu_plant_sim.params import PlantParams, corners
+from pneu_plant_sim.params import V_TABLE_MIN, PlantParams, corners
 from pneu_plant_sim.sensor import SensorModel
 
 __all__ = ['Move', 'MoveMetrics', 'MoveTargets', 'TargetResult', 'move_plants', 'run_moves',
@@ -53,8 +53,6 @@ __all__ = ['Move', 'MoveMetrics', 'MoveTargets', 'TargetResult', 'move_plants', 
 STEP_SIZES_M = (0.002, 0.010, 0.050, 0.100, 0.200)
 #: share of the largest static force ``A (Ps - Pa)`` taken as the load step of the hold
 LOAD_SHARE = 0.15
-#: atmospheric pressure [Pa abs] for the largest static force
-P_ATM_PA = 101_325.0
 
 MoveKind = Literal['step', 'hold', 'track']
 
@@ -120,7 +118,7 @@ def standard_moves(params: PlantParams | None = None, *, end_clearance_m: float 
         after the settling).
     """
     p = PlantParams.nominal() if params is None else params
-    half_span = abs(p.V10 - 1.32e-4) / p.A  # Table 1: V1, V2 in 1.32..3.96e-4 m^3
+    half_span = abs(p.V10 - V_TABLE_MIN) / p.A  # Table 1: V1, V2 in 1.32..3.96e-4 m^3
     starts = (-half_span, 0.0, half_span)
     moves: list[Move] = []
     for start in starts:
@@ -131,7 +129,7 @@ def standard_moves(params: PlantParams | None = None, *, end_clearance_m: float 
                     continue
                 moves.append(Move(f'step {sign * size * 1e3:+.0f} mm from {start * 1e3:+.0f} mm',
                                   'step', start, sign * size, t_end_s))
-    load = LOAD_SHARE * p.A * (p.Ps - P_ATM_PA)
+    load = LOAD_SHARE * p.A * (p.Ps - p.Patm)
     moves.append(Move(f'hold at 0 mm, {load:.0f} N load step', 'hold', 0.0, 0.0, t_end_s,
                       load_n=load, load_time_s=0.2))
     moves.append(Move('S-curve track -100 to +100 mm in 0.6 s', 'track', -0.1, 0.2, t_end_s,

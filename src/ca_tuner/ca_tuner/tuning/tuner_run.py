@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import statistics
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -360,7 +361,5 @@ def _wall_stats(records: Sequence[EpisodeRecord]) -> dict[str, float | int | Non
     walls = sorted(r.wall_s for r in records if r.bag is not None)
     if not walls:
         return {'n': 0, 'mean': None, 'median': None, 'max': None}
-    mid = len(walls) // 2
-    median = walls[mid] if len(walls) % 2 else 0.5 * (walls[mid - 1] + walls[mid])
-    return {'n': len(walls), 'mean': sum(walls) / len(walls), 'median': median,
-            'max': walls[-1]}
+    return {'n': len(walls), 'mean': statistics.fmean(walls),
+            'median': statistics.median(walls), 'max': walls[-1]}
