@@ -32,6 +32,43 @@ def script(k: int, k0: int) -> float:
     return 3.0 * math.sin(2 * math.pi * (k - k0) / 80.0) + (2.0 if (k // 50) % 2 else -1.0)
 
 
+def run_scripted_lockstep(probe, scale: float, n_after: int) -> tuple[int, dict[int, np.ndarray]]:
+    """Answer every state of a lockstep ``plant_sim`` with ``scale * script(k, k0)``.
+
+    The script starts 5 steps after the loop is closed (``k0``: the first state that the
+    plant reached with our command; until then it free-runs, flagging STATUS_UNCOMMANDED).
+    Returns ``k0`` and the states by step ``k`` (position, velocity, P1, P2, spool, supply
+    pressure) up to ``k0 + n_after``; fails if lockstep advanced without our command.
+    """
+    node = probe.node
+    states: dict[int, np.ndarray] = {}
+    pub = node.create_publisher(ValveCommand, 'valve_command', 10)
+    start: list[int] = []
+    flagged: list[int] = []
+
+    def on_state(msg: ActuatorState) -> None:
+        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // DT_NS
+        states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
+                              msg.spool_position, msg.supply_pressure])
+        if msg.status & ActuatorState.STATUS_UNCOMMANDED:
+            flagged.append(k)
+        elif not start and pub.get_subscription_count() > 0:
+            start.append(k + 5)
+        cmd = ValveCommand(voltage=scale * script(k, start[0]) if start else 0.0)
+        cmd.header = msg.header
+        pub.publish(cmd)
+
+    node.create_subscription(ActuatorState, 'state', on_state, QoSProfile(depth=100))
+    probe.wait_until(lambda: bool(start), 30.0, 'the plant to match the command publisher')
+    k0 = start[0]
+    n_steps = k0 + n_after
+    probe.wait_until(lambda: max(states, default=0) >= n_steps, 60.0, f'{n_steps} states')
+    assert not [k for k in flagged if k >= k0], 'lockstep advanced without our command'
+    for k in range(k0, n_steps + 1):
+        assert k in states, f'state {k} missing'
+    return k0, states
+
+
 def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
     """In lockstep, the published states equal PlantStepper fed the same commands."""
     spawn.start('pneu_plant_sim', 'plant_sim',
@@ -40,42 +77,16 @@ def test_lockstep_trajectory_equals_core_integrator(spawn, probe) -> None:
                  # for more than the default 2 s, and the plant then (rightly) went on alone
                  '-p', 'lockstep_timeout_s:=30.0'],
                 label='plant')
-    node = probe.node
-    states: dict[int, np.ndarray] = {}
-    pub = node.create_publisher(ValveCommand, 'valve_command', 10)
-    # the script starts 5 steps after the loop is closed: the first state that the plant
-    # reached with our command (until then it free-runs, flagging STATUS_UNCOMMANDED)
-    start: list[int] = []
-    flagged: list[int] = []
-
-    def on_state(msg: ActuatorState) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        k = stamp // DT_NS
-        states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
-                              msg.spool_position])
-        if msg.status & ActuatorState.STATUS_UNCOMMANDED:
-            flagged.append(k)
-        elif not start and pub.get_subscription_count() > 0:
-            start.append(k + 5)
-        cmd = ValveCommand(voltage=script(k, start[0]) if start else 0.0)
-        cmd.header = msg.header
-        pub.publish(cmd)
-
-    node.create_subscription(ActuatorState, 'state', on_state, QoSProfile(depth=100))
-    probe.wait_until(lambda: bool(start), 30.0, 'the plant to match the command publisher')
-    k0 = start[0]
+    k0, states = run_scripted_lockstep(probe, 1.0, 400)
     n_steps = k0 + 400
-    probe.wait_until(lambda: max(states, default=0) >= n_steps, 60.0, f'{n_steps} states')
     params = PlantParams.nominal()
     stepper = PlantStepper(params)
     stepper.reset(initial_state(params, 0.02))
     expected = {0: stepper.state}
     for k in range(1, n_steps + 1):
         expected[k] = stepper.step(script(k - 1, k0))
-    assert not [k for k in flagged if k >= k0], 'lockstep advanced without our command'
     for k in range(k0, n_steps + 1):
-        assert k in states, f'state {k} missing'
-        np.testing.assert_allclose(states[k], expected[k], rtol=1e-12, atol=1e-12,
+        np.testing.assert_allclose(states[k][:5], expected[k], rtol=1e-12, atol=1e-12,
                                    err_msg=f'state {k}')
     moved = max(abs(states[k][0] - 0.02) for k in range(k0, n_steps + 1))
     assert moved > 1e-3, 'the scripted commands did not move the piston'
@@ -99,30 +110,8 @@ def test_realistic_preset_in_lockstep_equals_the_core_axis(spawn, probe) -> None
     spawn.start('pneu_plant_sim', 'plant_sim',
                 ['--ros-args', '--params-file', str(PRESET), '-p', 'clock_mode:=lockstep',
                  '-p', 'lockstep_timeout_s:=30.0'], label='plant')
-    node = probe.node
-    states: dict[int, np.ndarray] = {}
-    pub = node.create_publisher(ValveCommand, 'valve_command', 10)
-    start: list[int] = []
-    flagged: list[int] = []
-
-    def on_state(msg: ActuatorState) -> None:
-        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // DT_NS
-        states[k] = np.array([msg.position, msg.velocity, msg.pressure_1, msg.pressure_2,
-                              msg.spool_position, msg.supply_pressure])
-        if msg.status & ActuatorState.STATUS_UNCOMMANDED:
-            flagged.append(k)
-        elif not start and pub.get_subscription_count() > 0:
-            start.append(k + 5)
-        cmd = ValveCommand(voltage=1.9 * script(k, start[0]) if start else 0.0)
-        cmd.header = msg.header
-        pub.publish(cmd)
-
-    node.create_subscription(ActuatorState, 'state', on_state, QoSProfile(depth=100))
-    probe.wait_until(lambda: bool(start), 30.0, 'the plant to match the command publisher')
-    k0 = start[0]
+    k0, states = run_scripted_lockstep(probe, 1.9, 300)
     n_steps = k0 + 300
-    probe.wait_until(lambda: max(states, default=0) >= n_steps, 60.0, f'{n_steps} states')
-    assert not [k for k in flagged if k >= k0], 'lockstep advanced without our command'
     given = _flatten(yaml.safe_load(PRESET.read_text())['plant_sim']['ros__parameters'])
     values = {name: default for name, default, _, _ in parameter_table()}
     cfg = SimConfig.from_values({**values, **given, 'clock_mode': 'lockstep',
@@ -137,7 +126,6 @@ def test_realistic_preset_in_lockstep_equals_the_core_axis(spawn, probe) -> None
         axis.watchdog.offer(1.9 * script(k, k0), axis.t_ns)
         axis.step(axis.t_ns)
     for k in range(k0, n_steps + 1):
-        assert k in states, f'state {k} missing'
         np.testing.assert_allclose(states[k], expected[k], rtol=1e-12, atol=1e-12,
                                    err_msg=f'state {k}')
     sag = cfg.params.Ps - min(states[k][5] for k in range(k0, n_steps + 1))

@@ -22,7 +22,7 @@ import math
 import time
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -30,6 +30,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from pneu_msgs.msg import ActuatorState, ControllerState, PositionSetpoint, ValveCommand
 from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.params import descriptor
 from pneu_util.stamps import stamp_ns
 
 from . import interface
@@ -73,10 +74,7 @@ class ControllerNode(Node):
 
     def _declare(self, name: str, spec: ParamSpec) -> Any:
         """Declare the parameter ``name`` of ``spec`` (its descriptor); its value."""
-        desc = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-        if spec.float_range is not None:
-            lo, hi = spec.float_range
-            desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        desc = descriptor(spec.description, spec.float_range, read_only=spec.read_only)
         return self.declare_parameter(name, spec.default, desc).value
 
     @property

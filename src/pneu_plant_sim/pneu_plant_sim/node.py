@@ -3,10 +3,10 @@
 Publishes ``state`` (pneu_msgs/ActuatorState), takes ``valve_command`` (pneu_msgs/ValveCommand)
 and serves ``~/reset`` (pneu_msgs/Reset). The decisions live in :mod:`pneu_plant_sim.driver`
 (no ROS): the parameters (:class:`~.driver.SimConfig`), the axis and its watchdog
-(:class:`~.driver.SimAxis`), the lockstep clock (:class:`~.driver.Lockstep`) and the latency
-statistics (:class:`~.driver.LatencyStats`); this node turns messages, parameters and timers
-into their calls. Clock modes, the watchdog rule and the status flags: package README, "Node
-and driver contract".
+(:class:`~.driver.SimAxis`), the lockstep clock (:class:`~.driver.Lockstep`), the latency
+statistics (:class:`~.driver.LatencyStats`) and the log lines (:mod:`~.driver.reports`); this
+node turns messages, parameters and timers into their calls. Clock modes, the watchdog rule and
+the status flags: package README, "Node and driver contract".
 """
 
 from __future__ import annotations
@@ -14,12 +14,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -29,23 +24,29 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from pneu_msgs.msg import ActuatorState, ValveCommand
 from pneu_msgs.srv import Reset
 from pneu_util.lifecycle import quiet_after_shutdown, run_nodes
+from pneu_util.params import descriptor
 from pneu_util.stamps import stamp_msg, stamp_ns
 
-from .driver import LOCKSTEP_TICK_S, LatencyStats, Lockstep, SimAxis, SimConfig, parameter_table
+from .driver import (
+    LOCKSTEP_TICK_S,
+    LatencyStats,
+    Lockstep,
+    SimAxis,
+    SimConfig,
+    parameter_table,
+    reports,
+)
 from .errors import PlantError
 from .model import P1, P2, XV, V, X
 
 _NAMES = [name for name, *_ in parameter_table()]
-
-
-def _descriptor(text: str, rng: tuple[float, float] | None, default: Any) -> ParameterDescriptor:
-    desc = ParameterDescriptor(description=text)
-    if rng is not None and isinstance(default, int):
-        desc.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
-    elif rng is not None:
-        desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                        to_value=float(rng[1]), step=0.0)]
-    return desc
+#: ``Sample`` flag -> its ``ActuatorState.status`` bit
+_STATUS_BITS = (('watchdog', ActuatorState.STATUS_WATCHDOG),
+                ('refused', ActuatorState.STATUS_COMMAND_REFUSED),
+                ('end_stop', ActuatorState.STATUS_END_STOP),
+                ('reset', ActuatorState.STATUS_RESET),
+                ('uncommanded', ActuatorState.STATUS_UNCOMMANDED),
+                ('commanders', ActuatorState.STATUS_COMMANDERS))
 
 
 class PlantSimNode(Node):
@@ -54,7 +55,7 @@ class PlantSimNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('plant_sim', **kwargs)
         for name, default, rng, text in parameter_table():
-            self.declare_parameter(name, default, _descriptor(text, rng, default))
+            self.declare_parameter(name, default, descriptor(text, rng, default))
         cfg = SimConfig.from_values(self._values())
         self._axis = SimAxis(cfg)
         self._lockstep = Lockstep(cfg.dt_s, cfg.lockstep_timeout_s, cfg.lockstep_max_rtf,
@@ -67,7 +68,7 @@ class PlantSimNode(Node):
         if cfg.reset_service:  # a real driver has none (the tuner then runs reset-free)
             self.create_service(Reset, '~/reset', self._on_reset)
         self._msg = ActuatorState()
-        self._conflict_log = 0.0
+        self._conflicts = reports.ConflictReport()
         self._msg.header.frame_id = str(cfg.frame_id)
         self._clock_msg, self._next_clock_ns = ClockMsg(), 0
         if self._lockstep is not None:
@@ -77,23 +78,16 @@ class PlantSimNode(Node):
             self._publish()
         else:
             self.create_timer(cfg.dt_s, self._on_realtime_timer)
-        self.get_logger().info(
-            f'plant_sim: {cfg.clock_mode} at {1 / cfg.dt_s:.0f} Hz, '
-            f'x0 = {cfg.initial_position} m, watchdog {cfg.watchdog_s} s')
+        self.get_logger().info(reports.startup_line(cfg))
 
     def _values(self, changes: list[Parameter] | None = None) -> dict[str, Any]:
         values = {p.name: p.value for p in self.get_parameters(_NAMES)}
         return {**values, **{p.name: p.value for p in changes or []}}
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        values = self._values(params)
-        fixed = self._axis.config.fixed_change(values)
-        if fixed is not None:
-            return SetParametersResult(successful=False,
-                                       reason=f'{fixed} cannot change while running')
         try:
-            cfg = SimConfig.from_values(values)
-        except (PlantError, TypeError, ValueError) as err:
+            cfg = self._axis.config.changed(self._values(params))
+        except PlantError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._axis.reconfigure(cfg)
         if self._lockstep is not None:
@@ -108,18 +102,16 @@ class PlantSimNode(Node):
 
     @quiet_after_shutdown
     def _on_command(self, msg: ValveCommand) -> None:
-        u_max = self._axis.config.params.u_max
         stamp = stamp_ns(msg.header.stamp)
         if not self._axis.watchdog.offer(msg.voltage, self._clock_ns(), stamp):
-            self.get_logger().warn(f'refused valve command {msg.voltage!r} V (|u| must be <= '
-                                   f'{u_max} V and finite): valve closed (0 V)',
+            u_max = self._axis.config.params.u_max
+            self.get_logger().warn(reports.refused_line(msg.voltage, u_max),
                                    throttle_duration_sec=1.0)
         if self._lockstep is not None:
             was_locked = self._lockstep.locked
             if self._lockstep.answers(stamp, self._axis.t_ns):
                 if not was_locked:
-                    self.get_logger().info('lockstep: a command answered the current state: '
-                                           'the loop is closed, each step waits for its command')
+                    self.get_logger().info(reports.LOCKSTEP_CLOSED)
                 time.sleep(self._lockstep.pace(time.monotonic(), self._axis.t_ns))
                 self._advance()
         elif self._axis.config.latency_report_period_s > 0.0:
@@ -127,25 +119,20 @@ class PlantSimNode(Node):
 
     def _advance(self) -> None:
         self._axis.step(self._clock_ns(), self._cmd_sub.get_publisher_count())
+        cfg, guard = self._axis.config, self._axis.commanders
         if self._axis.watchdog.just_tripped():
-            self.get_logger().warn(f'no valid valve command for {self._axis.config.watchdog_s}'
-                                   ' s: valve closed (0 V)', throttle_duration_sec=1.0)
-        guard = self._axis.commanders
-        if guard.blocked and guard.publishers > 1 and (guard.just_conflicted()
-                                                      or time.monotonic() >= self._conflict_log):
-            infos = self.get_publishers_info_by_topic(self._cmd_sub.topic_name)
-            names = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
-            # the graph query once a second at most; sooner while a new publisher's node is
-            # not discovered yet (its name reads _NODE_NAME_UNKNOWN_)
-            known = all(not i.node_name.startswith('_NODE_NAME_UNKNOWN') for i in infos)
-            self._conflict_log = time.monotonic() + (1.0 if known else 0.1)
-            self.get_logger().error(
-                f'{guard.publishers} publishers on {self._cmd_sub.topic_name} {names}: every '
-                'command refused, valve closed (0 V) until at most one is left for '
-                f'{self._axis.config.commander_quiet_s} s (conflict {guard.conflicts})')
+            self.get_logger().warn(reports.watchdog_line(cfg.watchdog_s),
+                                   throttle_duration_sec=1.0)
+        if self._conflicts.due(blocked=guard.blocked, publishers=guard.publishers,
+                               new_conflict=guard.just_conflicted(), now_s=time.monotonic()):
+            topic = self._cmd_sub.topic_name
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                     for i in self.get_publishers_info_by_topic(topic)]
+            self._conflicts.reported(names, time.monotonic())
+            self.get_logger().error(reports.conflict_line(guard, topic, names,
+                                                          cfg.commander_quiet_s))
         elif self._axis.resumed:
-            self.get_logger().info('one commander again: commands taken; this state is flagged '
-                                   'STATUS_RESET so that the controller restarts its filters')
+            self.get_logger().info(reports.RESUMED)
         self._publish()
 
     def _publish(self) -> None:
@@ -163,12 +150,7 @@ class PlantSimNode(Node):
         m.pressure_1, m.pressure_2 = float(s.state[P1]), float(s.state[P2])
         m.spool_position, m.supply_pressure = float(s.state[XV]), s.supply_pressure
         m.disturbance_force = s.disturbance_force
-        m.status = ((ActuatorState.STATUS_WATCHDOG if s.watchdog else 0)
-                    | (ActuatorState.STATUS_COMMAND_REFUSED if s.refused else 0)
-                    | (ActuatorState.STATUS_END_STOP if s.end_stop else 0)
-                    | (ActuatorState.STATUS_RESET if s.reset else 0)
-                    | (ActuatorState.STATUS_UNCOMMANDED if s.uncommanded else 0)
-                    | (ActuatorState.STATUS_COMMANDERS if s.commanders else 0))
+        m.status = sum(bit for flag, bit in _STATUS_BITS if getattr(s, flag))
         m.sequence = s.sequence
         self._state_pub.publish(m)
         self._latency.published(stamp_ns(stamp))
@@ -191,15 +173,11 @@ class PlantSimNode(Node):
         assert self._lockstep is not None
         tick = self._lockstep.tick(time.monotonic(), self._cmd_sub.get_publisher_count() > 0)
         if tick.timed_out:
-            self.get_logger().error(
-                f'lockstep: no command for the state at t = {self._axis.t_ns * 1e-9:.6f} s '
-                f'within lockstep_timeout_s = {self._lockstep.timeout_s} s (timeout '
-                f'{self._lockstep.timeouts}): advancing without it, states flagged '
-                'STATUS_UNCOMMANDED', throttle_duration_sec=1.0)
+            self.get_logger().error(reports.lockstep_timeout_line(
+                self._axis.t_ns, self._lockstep.timeout_s, self._lockstep.timeouts),
+                throttle_duration_sec=1.0)
         if tick.opened is not None:
-            self.get_logger().warn(f'lockstep: {tick.opened}: running at real-time pace (valve '
-                                   'closed by the watchdog) until a command answers the '
-                                   'current state')
+            self.get_logger().warn(reports.lockstep_open_line(tick.opened))
         for _ in range(tick.steps):
             self._axis.uncommanded = True
             self._advance()
@@ -214,12 +192,9 @@ class PlantSimNode(Node):
         first_ns = self._axis.reset(self._clock_ns())
         if self._lockstep is not None:
             self._publish()  # the reset state, one period later: see SimAxis.reset
-        cfg = self._axis.config
         response.success = True
         response.first_stamp = stamp_msg(first_ns)
-        response.message = (f'reset to x = {cfg.initial_position} m at rest, '
-                            f'P1 = P2 = {cfg.params.P0:.0f} Pa, valve closed; '
-                            f'first state t_ns={first_ns}')
+        response.message = reports.reset_message(self._axis.config, first_ns)
         self.get_logger().info(response.message)
         return response
 

@@ -10,7 +10,7 @@ PKG = Path(__file__).resolve().parents[1] / 'pneu_plant_sim'
 ORDER = ['errors', 'flow', 'kernel_constants', 'params', 'model', 'disturbance', 'sensor',
          'kernels', 'integrate', 'linear', 'driver.delays', 'driver.config', 'driver.watchdog',
          'driver.commanders', 'driver.axis', 'driver.lockstep', 'driver.latency', 'driver.preset',
-         'driver', 'node', 'entry']
+         'driver.reports', 'driver', 'node', 'entry']
 ROS_FREE = [m for m in ORDER if m not in ('node', 'entry')]
 
 

@@ -57,6 +57,15 @@ __all__ = ['brute_force_reduce', 'ekm_reduce', 'km_reduce', 'reduce', 'switch_re
            'REDUCERS']
 
 
+def _check_ordered(name: str, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Raise FuzzyError naming the first element where ``lower`` is above ``upper``."""
+    if (lower > upper).any():
+        idx = tuple(int(i) for i in np.argwhere(lower > upper)[0])
+        msg = (f'{name}_lower={float(lower[idx])!r} above {name}_upper={float(upper[idx])!r} '
+               f'at index {idx!r}')
+        raise FuzzyError(msg)
+
+
 def _prepare(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.ArrayLike,
              z_upper: npt.ArrayLike, validate: bool = True
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -87,18 +96,8 @@ def _prepare(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.ArrayL
         if (fl < 0.0).any():
             msg = f'f_lower={float(fl[fl < 0.0].ravel()[0])!r} is negative'
             raise FuzzyError(msg)
-        if (fl > fu).any():
-            bad = np.argwhere(fl > fu)[0]
-            idx = tuple(int(i) for i in bad)
-            msg = (f'f_lower={float(fl[idx])!r} above f_upper={float(fu[idx])!r} '
-                   f'at index {idx!r}')
-            raise FuzzyError(msg)
-        if (zl > zu).any():
-            bad = np.argwhere(zl > zu)[0]
-            idx = tuple(int(i) for i in bad)
-            msg = (f'z_lower={float(zl[idx])!r} above z_upper={float(zu[idx])!r} '
-                   f'at index {idx!r}')
-            raise FuzzyError(msg)
+        _check_ordered('f', fl, fu)
+        _check_ordered('z', zl, zu)
     if zl.ndim == 1:
         il = np.argsort(zl, kind='stable')
         iu = np.argsort(zu, kind='stable')

@@ -2,9 +2,9 @@
 (:mod:`.config`), the simulated axis with its command watchdog and its one-commander rule
 (:mod:`.axis`, :mod:`.watchdog`, :mod:`.commanders`), the command and measurement delays
 (:mod:`.delays`), the lockstep clock (:mod:`.lockstep`) and the latency statistics
-(:mod:`.latency`). The node (:mod:`pneu_plant_sim.node`) only
-translates messages, parameters and timers into calls of these classes; the rules are those
-of the driver contract in the package README.
+(:mod:`.latency`), and what the node logs (:mod:`.reports`). The node
+(:mod:`pneu_plant_sim.node`) only translates messages, parameters and timers into calls of
+these classes; the rules are those of the driver contract in the package README.
 """
 
 from .axis import Sample, SimAxis

@@ -176,3 +176,21 @@ class SimConfig:
             if values[name] != getattr(self, name):
                 return name
         return None
+
+    def changed(self, values: Mapping[str, Any]) -> SimConfig:
+        """The config of a parameter change to ``values`` (a full set) while the node runs.
+
+        Raises
+        ------
+        PlantError
+            A parameter of ``FIXED_PARAMS`` changes, or ``values`` are invalid (the message is
+            the reason the node gives for refusing the change).
+        """
+        fixed = self.fixed_change(values)
+        if fixed is not None:
+            msg = f'{fixed} cannot change while running'
+            raise PlantError(msg)
+        try:
+            return SimConfig.from_values(values)
+        except (TypeError, ValueError) as err:
+            raise PlantError(str(err)) from err
