@@ -95,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
                         '1 um position steps, 300 Pa pressure noise, a load step within +-15 N '
                         'at a random time, start within +-5 mm), seeded by --seed; the result '
                         'also gives the best gains\' noise-free cost')
+    p.add_argument('--reevaluate', type=int, default=0, metavar='N',
+                   help='for a noisy cost: re-evaluate the incumbent N times in every batch '
+                        'after the first; the result is then the candidate of lowest mean cost '
+                        'over at least 2 evaluations, not the luckiest one (default 0: off)')
     p.add_argument('--stop-after', type=int, default=None, metavar='N',
                    help='stop after N generations in this invocation, keep the checkpoint '
                         '(continue with --resume)')

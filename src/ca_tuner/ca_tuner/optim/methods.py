@@ -108,6 +108,7 @@ def optimize(
     incumbent: ArrayLike | None = None,
     trust_radius: float | None = None,
     trust_widen: float | None = None,
+    reevaluate: int = 0,
     **kw: Any,
 ) -> TuneResult:
     """Minimize ``fun_batch`` over ``space`` with ``method`` (default ``'ca'``).
@@ -137,6 +138,13 @@ def optimize(
         The region's relative radius and widening factor (default
         :data:`~ca_tuner.optim.trust.DEFAULT_RADIUS`, 0.3, and
         :data:`~ca_tuner.optim.trust.DEFAULT_WIDEN`, 1.5); only with ``incumbent``.
+    reevaluate : int
+        For a noisy cost: re-evaluations of the incumbent appended to every batch after the
+        first (:class:`~ca_tuner.optim.reevaluation.IncumbentReevaluation`, ``min_evals`` 2);
+        the result is then the incumbent of lowest mean cost, ``nfev`` counts the
+        re-evaluations, and the archive is part of the checkpoint (a resumed run takes its
+        setting from there, ignoring this one). 0 (the default): off, the method's lowest
+        single cost.
     **kw
         Keywords of the method's solver (see :func:`make_solver`).
     """
@@ -153,7 +161,7 @@ def optimize(
             msg = (f'the checkpoint was written by method {stored!r}, not {method!r}: resume '
                    f'it with method {stored!r} or start anew')
             raise TunerError(msg)
-        solver = solver_from_state(state)
+        solver = solver_from_state({k: v for k, v in state.items() if k != 'reevaluation'})
     elif incumbent is not None:
         from ca_tuner.optim.trust import DEFAULT_RADIUS, DEFAULT_WIDEN, warm_start_solver
 
@@ -163,4 +171,18 @@ def optimize(
             widen=DEFAULT_WIDEN if trust_widen is None else trust_widen, **kw)
     else:
         solver = make_solver('ca' if method is None else method, space, **kw)
-    return run_solver(solver, space, fun_batch, callback, checkpoint)
+    from ca_tuner.optim.reevaluation import IncumbentReevaluation
+
+    # a resumed run re-evaluates as its checkpoint says, whatever ``reevaluate``
+    stored = state.get('reevaluation') if state is not None else None
+    if stored is None and (state is not None or not reevaluate):
+        return run_solver(solver, space, fun_batch, callback, checkpoint)
+    wrapper = IncumbentReevaluation(fun_batch, repeats=reevaluate)
+    if stored is not None:
+        wrapper.load_state(stored)
+
+    def with_archive(solver_state: dict[str, Any]) -> None:
+        if checkpoint is not None:
+            checkpoint({**solver_state, 'reevaluation': wrapper.state_dict()})
+
+    return wrapper.result(run_solver(solver, space, wrapper, callback, with_archive))

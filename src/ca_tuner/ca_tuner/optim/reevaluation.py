@@ -14,17 +14,28 @@ costs of the rows it asked, as before; the episodes spent on re-evaluations are 
 Candidates are matched exactly (the bytes of the float row), so a method that asks the same
 point again adds an observation to it. A non-finite cost counts as +inf (a candidate that
 failed once is never the incumbent).
+
+:meth:`IncumbentReevaluation.state_dict` and :meth:`~IncumbentReevaluation.load_state` carry the
+archive through a checkpoint (JSON-ready), so that a resumed run re-evaluates and reports as the
+uninterrupted one; :meth:`~IncumbentReevaluation.result` turns the method's result (its lowest
+single draw) into the reported one (the incumbent and its mean). :func:`ca_tuner.optim.methods.
+optimize` (``reevaluate=``), ``tune_offline --reevaluate`` and the ``tuner`` node's
+``reevaluate`` use it (doc/tuning.md, section 'Noisy episodes').
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.common import FunBatch, check_int
+from ca_tuner.records import TuneResult
 
 __all__ = ['IncumbentReevaluation']
 
@@ -99,6 +110,59 @@ class IncumbentReevaluation:
         self.n_reevaluations += len(extra)
         out: NDArray[np.float64] = costs[:k].copy()
         return out
+
+    # ------------------------------------------------------------------ the checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        """The archive and the settings, JSON-ready (non-finite sums as None)."""
+        return {
+            'repeats': self.repeats, 'min_evals': self.min_evals,
+            'candidates': [[float(v) for v in c] for c in self.candidates],
+            'sum': [v if math.isfinite(v) else None for v in self._sum],
+            'count': list(self._count), 'incumbent': self._inc, 'trace': list(self.trace),
+            'nfev': self.nfev, 'n_reevaluations': self.n_reevaluations,
+        }
+
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Continue from :meth:`state_dict` (its ``repeats`` and ``min_evals`` included).
+
+        Raises
+        ------
+        TunerError
+            ``state`` is not such a dict (missing keys, lists of different lengths).
+        """
+        try:
+            candidates = [np.array(c, dtype=float) for c in state['candidates']]
+            sums = [math.inf if v is None else float(v) for v in state['sum']]
+            counts = [int(n) for n in state['count']]
+            self.repeats = check_int('repeats', state['repeats'], 0)
+            self.min_evals = check_int('min_evals', state['min_evals'], 1)
+            inc, trace = int(state['incumbent']), [int(j) for j in state['trace']]
+            nfev, n_re = int(state['nfev']), int(state['n_reevaluations'])
+        except (KeyError, TypeError, ValueError) as err:
+            msg = f'not a re-evaluation state: {err!r}'
+            raise TunerError(msg) from err
+        if not len(candidates) == len(sums) == len(counts) or not -1 <= inc < len(candidates):
+            msg = (f'inconsistent re-evaluation state: {len(candidates)} candidates, '
+                   f'{len(sums)} sums, {len(counts)} counts, incumbent {inc}')
+            raise TunerError(msg)
+        self.candidates, self._sum, self._count = candidates, sums, counts
+        self._index = {np.ascontiguousarray(c).tobytes(): j for j, c in enumerate(candidates)}
+        self._inc, self.trace, self.nfev, self.n_reevaluations = inc, trace, nfev, n_re
+
+    def result(self, method_result: TuneResult) -> TuneResult:
+        """``method_result`` (the method's lowest single draw) with the incumbent instead:
+        ``x`` and ``x_dict`` the incumbent, ``fun`` its mean observed cost, ``nfev`` every
+        evaluation (re-evaluations included), the message saying so; ``nit`` and ``history``
+        (the method's own best so far) are kept."""
+        x, mean, n = self.incumbent()
+        names = list(method_result.x_dict)
+        x_dict = (dict(zip(names, (float(v) for v in x), strict=True))
+                  if len(names) == len(x) else {})
+        return dataclasses.replace(
+            method_result, x=x, fun=float(mean), nfev=self.nfev, x_dict=x_dict,
+            success=method_result.success and math.isfinite(mean),
+            message=(f'{method_result.message}; reported: the incumbent of lowest mean cost '
+                     f'over {n} observations ({self.n_reevaluations} re-evaluations)'))
 
     # ---------------------------------------------------------------------- the archive
     def mean(self, j: int) -> float:

@@ -55,6 +55,7 @@ from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_safe, write_text_atomic
 from ca_tuner.optim.baselines import de_search, random_search
 from ca_tuner.optim.methods import check_method, make_solver, solver_from_state
+from ca_tuner.optim.reevaluation import IncumbentReevaluation
 from ca_tuner.optim.space import SearchSpace, Variable
 from ca_tuner.optim.trust import (
     DEFAULT_RADIUS,
@@ -185,7 +186,8 @@ def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
 RUN_KEYS = ('controller_type', 'mode', 'method', 'population', 'iterations', 'alpha', 'beta',
             'acceptance', 'seed', 'step', 't_end', 'bounds', 'vars', 'base_params',
             'ise_only', 'w_overshoot', 'overshoot_allow', 'w_saturation', 'w_sse',
-            'warm_start', 'trust_region', 'trust_widen', 'margins', 'noisy_episodes')
+            'warm_start', 'trust_region', 'trust_widen', 'margins', 'noisy_episodes',
+            'reevaluate')
 
 
 class OfflineSetup:
@@ -272,6 +274,10 @@ class OfflineSetup:
         else:
             x_base = [self._base_value(n) for n in self.space.names]
             self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
+        self.reevaluate = int(s.get('reevaluate') or 0)
+        if self.reevaluate < 0:
+            msg = f'--reevaluate must be >= 0, got {self.reevaluate!r}'
+            raise TunerError(msg)
         self.population = int(s['population'])
         self.solver_kw: dict[str, Any] = dict(population=s['population'],
                                               iterations=s['iterations'])
@@ -363,6 +369,12 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         solver = make_solver(setup.method, setup.space, rng=settings['seed'],
                              x0=setup.x_base[None, :], **setup.solver_kw)
 
+    # --reevaluate: the incumbent re-evaluated with every batch; its archive is checkpointed
+    reeval = IncumbentReevaluation(setup.cost, repeats=setup.reevaluate) \
+        if setup.reevaluate else None
+    if reeval is not None and resume:
+        reeval.load_state(ckpt['reevaluation'])
+    fun = setup.cost if reeval is None else reeval
     max_batches = getattr(solver, 'max_batches', None)  # DE rounds its budget
     total = settings['iterations'] + 1 if max_batches is None else int(max_batches)
     bar = None
@@ -374,7 +386,7 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
     done_here = 0
     while not solver.done:
         x = solver.ask()
-        solver.tell(x, setup.cost(x))
+        solver.tell(x, fun(x))
         res = solver.result()
         generations.append({'nit': res.nit, 'nfev': res.nfev, 'best_cost': res.fun,
                             'wall_s': wall_before + time.perf_counter() - t_ca})
@@ -382,7 +394,8 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
                 'base_params': base_params, 'warm_start_params': warm_params,
                 'generations': generations,
                 'ca_wall_s': wall_before + time.perf_counter() - t_ca,
-                'noise_calls': setup.cost.noise_calls, 'ca': solver.state_dict()}
+                'noise_calls': setup.cost.noise_calls, 'ca': solver.state_dict(),
+                'reevaluation': None if reeval is None else reeval.state_dict()}
         write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
         done_here += 1
         if bar is not None:
@@ -397,7 +410,7 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
     if bar is not None:
         bar.close()
     ca_wall = wall_before + time.perf_counter() - t_ca
-    result = solver.result()
+    result = solver.result() if reeval is None else reeval.result(solver.result())
     region = solver.region.state_dict() if isinstance(solver, TrustRegionSolver) else None
     _finish(out, settings, setup, result, generations, ca_wall, t_start,
             run_baselines=baselines, plots=plots, trust_region=region)

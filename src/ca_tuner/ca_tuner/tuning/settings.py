@@ -52,6 +52,9 @@ PARAMS: dict[str, tuple[Any, str]] = {
     'beta': (0.5, 'CA probability of situational influence per variable [-] (Table 3: 0.5)'),
     'acceptance': (0.35, 'CA accepted fraction of the population [-] (Table 3: 0.35)'),
     'seed': (0, 'random seed of the optimizer [-]'),
+    'reevaluate': (0, 'noisy episodes: re-evaluations of the incumbent per generation after the '
+                      'first [-]; the best gains are then the candidate of lowest mean cost '
+                      'over >= 2 episodes (0: off, the lowest single episode)'),
     'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1])'),
     'lower_bounds': (DOUBLE_ARRAY, 'lower bounds per variable, unit of each parameter '
                                    '(empty: defaults)'),
@@ -131,12 +134,11 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     ------
     TunerError
         Naming the bad value: an unknown method, repeated or no namespaces, unknown storage
-        or cost, a
-        non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
-        ``iterations < 0``, ``population < 2``, bounds not one per variable; a warm-start
-        file that cannot be read, lacks a variable or holds a value outside the bounds; a
-        trust region radius <= 0 or widening factor < 1; an unknown ``margin_check`` or a
-        negative margin limit.
+        or cost, a non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
+        ``iterations < 0``, ``population < 2``, ``reevaluate < 0``, bounds not one per
+        variable; a warm-start file that cannot be read, lacks a variable or holds a value
+        outside the bounds; a trust region radius <= 0 or widening factor < 1; an unknown
+        ``margin_check`` or a negative margin limit.
     """
     s = {name: values[name] for name in PARAMS}
     check_method(s['method'])
@@ -149,6 +151,8 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     for name in POSITIVE:
         if not (math.isfinite(s[name]) and s[name] > 0.0):
             raise TunerError(f'{name} = {s[name]!r} must be positive')
+    if s['reevaluate'] < 0:
+        raise TunerError(f"reevaluate {s['reevaluate']!r} must be >= 0")
     if s['max_retries'] < 0 or s['population'] < 2 or s['iterations'] < 0:
         raise TunerError(f"max_retries {s['max_retries']!r} and iterations "
                          f"{s['iterations']!r} must be >= 0, population "
@@ -182,6 +186,7 @@ def solver_kwargs(settings: Mapping[str, Any],
     and for ``method='ca'`` alpha, beta and acceptance (the other methods do not take them).
     With a warm start: ``incumbent``, ``trust_radius`` and ``trust_widen`` instead of ``x0``
     (the warm start seeds the method itself, so ``x0``, e.g. the current gains, is left out).
+    ``reevaluate`` when it is > 0.
     """
     kw: dict[str, Any] = {'population': settings['population'],
                           'iterations': settings['iterations'], 'rng': settings['seed'],
@@ -193,6 +198,8 @@ def solver_kwargs(settings: Mapping[str, Any],
     if settings['method'] == 'ca':
         kw.update(alpha=settings['alpha'], beta=settings['beta'],
                   acceptance=settings['acceptance'])
+    if settings.get('reevaluate', 0) > 0:
+        kw['reevaluate'] = settings['reevaluate']
     return kw
 
 

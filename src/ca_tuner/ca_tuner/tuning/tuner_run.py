@@ -245,6 +245,7 @@ class TunerRun:
         n_run = len(tuning.records) - n_before
         summary.update({
             'method': s['method'], 'cost': s['cost'], 'weights': self.weights.to_dict(),
+            'reevaluate': s['reevaluate'],
             'applied': best,
             'namespaces': s['namespaces'], 'controller_yaml': str(out / 'controller.yaml'),
             'episodes_run': n_run, 'wall_s': wall,

@@ -135,3 +135,54 @@ def test_bad_arguments() -> None:
     w(np.zeros((1, 2)))
     with pytest.raises(TunerError, match=r'shape \(1,\) for 3 rows \(2 asked \+ 1 re-eval'):
         w(np.ones((2, 2)))
+
+
+def test_state_round_trip_continues_bit_for_bit() -> None:
+    """A wrapper loaded from another's state_dict (through JSON) continues as that one."""
+    import json
+
+    seq = [float(v) for v in np.random.default_rng(3).standard_normal(60)]
+    a, b = IncumbentReevaluation(Recorder(list(seq))), IncumbentReevaluation(Recorder())
+    rows = np.random.default_rng(4).uniform(-1.0, 1.0, (12, 3, 2))
+    for r in rows[:6]:
+        a(r)
+    b.load_state(json.loads(json.dumps(a.state_dict())))
+    b._fun = Recorder(list(a._fun.values))  # the same remaining draws
+    for r in rows[6:]:
+        np.testing.assert_array_equal(a(r), b(r))
+    assert a.state_dict() == b.state_dict()
+    with pytest.raises(TunerError, match='not a re-evaluation state'):
+        b.load_state({'candidates': []})
+    bad = a.state_dict()
+    bad['count'] = bad['count'][:-1]
+    with pytest.raises(TunerError, match='inconsistent re-evaluation state'):
+        b.load_state(bad)
+
+
+@pytest.mark.parametrize('method', ['ca', 'cmaes'])
+def test_optimize_reevaluate_reports_the_incumbent_and_resumes(method: str) -> None:
+    """optimize(reevaluate=1): the result is the wrapper's incumbent (a candidate seen at
+    least twice, its mean cost), nfev counts the re-evaluations; a run resumed from any
+    checkpoint ends with the uninterrupted result."""
+    from ca_tuner.optim.methods import optimize
+
+    def noisy() -> object:
+        gen = np.random.default_rng(11)
+        return lambda x: np.sum((x - 0.3) ** 2, axis=1) + 0.05 * gen.standard_normal(len(x))
+
+    states: list[dict] = []
+    full = optimize(noisy(), SPACE, method=method, population=6, iterations=4, rng=2,
+                    reevaluate=1, checkpoint=states.append)
+    assert full.nfev == 6 * 5 + 4 and 're-evaluations' in full.message
+    assert 'reevaluation' in states[-1]
+    assert optimize(noisy(), SPACE, method=method, population=6, iterations=4,
+                    rng=2).nfev == 30  # without: no re-evaluation
+
+    def cont() -> object:  # the noise stream after the first three batches (6, 7, 7 rows)
+        g = np.random.default_rng(11)
+        g.standard_normal(6 + 7 + 7)
+        return lambda x: np.sum((x - 0.3) ** 2, axis=1) + 0.05 * g.standard_normal(len(x))
+
+    resumed = optimize(cont(), SPACE, method=method, state=states[2])
+    np.testing.assert_array_equal(resumed.x, full.x)
+    assert resumed.fun == full.fun and resumed.nfev == full.nfev

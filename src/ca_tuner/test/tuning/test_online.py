@@ -202,3 +202,40 @@ def test_refused_candidate_runs_no_episode(tmp_path: Path) -> None:
     assert not (tmp_path / 'episodes' / episode_name(0, 0)).exists()
     logged = (tmp_path / 'episodes.jsonl').read_text().splitlines()
     assert len(logged) == 3 and '"bag": null' in logged[0]
+
+
+class _NoisyFake(_Fake):
+    """The quadratic plus noise drawn from (generation, candidate): the same gains give
+    another cost in another episode, and a resumed run sees the costs it saw before."""
+
+    def __call__(self, worker: int, g: int, i: int, x: dict[str, float], bag: Path
+                 ) -> EpisodeRecord:
+        rec = super().__call__(worker, g, i, x, bag)
+        noise = 0.05 * float(np.random.default_rng([g, i]).standard_normal())
+        return EpisodeRecord(g, i, x, rec.cost + noise, True, False, 'completed', str(bag))
+
+
+@pytest.mark.parametrize('method', ['ca', 'cmaes'])
+def test_online_reevaluation_episodes_and_resume(tmp_path: Path, method: str) -> None:
+    """reevaluate=1: every generation after the first has one more episode (candidate index
+    = population), the result is a candidate run at least twice with its mean cost, and a run
+    killed on a re-evaluation episode resumes to the uninterrupted result."""
+    kw = {**CA, 'reevaluate': 1}
+    ref = OnlineTuning(SPACE, tmp_path / 'ref', _NoisyFake(), ca_kwargs=kw, method=method)
+    expected = ref.run()
+    assert expected.nfev == 4 + 3 * 5 and len(ref.records) == 19
+    assert sorted({r.candidate for r in ref.records if r.generation > 0}) == [0, 1, 2, 3, 4]
+    runs = [r for r in ref.records if r.x == expected.x_dict]
+    assert len(runs) >= 2
+    assert expected.fun == pytest.approx(np.mean([r.cost for r in runs]), rel=1e-12)
+    assert 're-evaluations' in expected.message
+    fake = _NoisyFake(fail_at=8)  # generation 1, candidate 4: the re-evaluation
+    with pytest.raises(KeyboardInterrupt):
+        OnlineTuning(SPACE, tmp_path / 'run', fake, ca_kwargs=kw, method=method).run()
+    again = _NoisyFake()
+    resumed = OnlineTuning(SPACE, tmp_path / 'run', again, ca_kwargs=kw, method=method)
+    result = resumed.run()
+    assert again.calls[0] == (1, 4)
+    assert len(fake.calls) + len(again.calls) == 19 == result.nfev
+    np.testing.assert_array_equal(result.x, expected.x)
+    assert result.fun == expected.fun and result.history == expected.history

@@ -59,6 +59,16 @@ def test_method_and_solver_kwargs() -> None:
         check_settings(_defaults(method='pso'))
 
 
+def test_reevaluate_setting() -> None:
+    """reevaluate: off (absent from the solver keywords) by default, passed on when > 0,
+    refused when negative."""
+    assert check_settings(_defaults())['reevaluate'] == 0
+    kw = solver_kwargs(check_settings(_defaults(method='cmaes', reevaluate=2)))
+    assert kw['reevaluate'] == 2
+    with pytest.raises(TunerError, match='reevaluate -1 must be >= 0'):
+        check_settings(_defaults(reevaluate=-1))
+
+
 def test_namespaces_normalized_and_distinct() -> None:
     assert check_settings(_defaults(namespaces=['a/', '/b', '/']))['namespaces'] == \
         ['/a', '/b', '']

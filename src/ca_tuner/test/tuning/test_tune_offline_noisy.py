@@ -71,3 +71,23 @@ def test_noisy_run_resumes_to_the_uninterrupted_result(tmp_path: Path, method: s
     assert da['best'] == db['best']
     assert [g['best_cost'] for g in da['generations']] == \
         [g['best_cost'] for g in db['generations']]
+
+
+@pytest.mark.parametrize('method', ['ca', 'cmaes'])
+def test_reevaluate_reports_a_mean_and_resumes(tmp_path: Path, method: str) -> None:
+    """--reevaluate 1: one more evaluation per batch after the first (nfev 6 + 3 x 7), the
+    best is reported as a mean over re-evaluations; stopped and resumed, the archive
+    continues: the same result."""
+    a, b = tmp_path / 'a', tmp_path / 'b'
+    args = [*TINY, '--noisy-episodes', '--seed', '9', '--method', method, '--reevaluate', '1']
+    assert main(['--out', str(a), *args]) == 0
+    da = _json(a)
+    assert da['settings']['reevaluate'] == 1
+    assert da['best']['nfev'] == 6 + 3 * 7 and 're-evaluations' in da['best']['message']
+    assert da['best']['cost_noise_free'] == _noise_free(da['best']['x'])
+    assert main(['--out', str(b), *args, '--stop-after', '2']) == 0
+    ckpt = json.loads((b / 'checkpoint.json').read_text())
+    assert ckpt['reevaluation']['nfev'] == 6 + 7 and ckpt['reevaluation']['repeats'] == 1
+    assert main(['--out', str(b), '--resume', '--no-plots', '--no-progress']) == 0
+    assert _json(b)['best'] == da['best']
+    assert main(['--out', str(tmp_path / 'c'), *TINY, '--reevaluate', '-1']) == 2
