@@ -169,6 +169,29 @@ def test_commands_equal_core_controller_and_carry_state_stamp(spawn, probe) -> N
         assert diag.error == pytest.approx(0.1 - y)
 
 
+def test_fuzzy_controller_with_integral_equals_the_core(spawn, probe) -> None:
+    """The IT2-FLC with ki > 0 (the PID-like FLC): ki is described for every type and the
+    node's commands equal the core's bit for bit, integral included."""
+    h = Harness(probe, spawn, ['-p', 'ki:=4.0', '-p', 'stale_timeout_s:=10.0'])
+    client = probe.node.create_client(DescribeParameters, '/controller/describe_parameters')
+    desc = probe.call(client, DescribeParameters.Request(names=['ki'])).descriptors[0]
+    assert desc.description == f"{PARAM_RANGES['ki'].description} [1/(m s)]"
+    assert 'pid only' not in desc.description
+    h.sp_pub.publish(PositionSetpoint(position=0.1))
+    probe.wait_until(lambda: h.answer(h.state(0.0))[1].safe_reason == S.SAFE_NONE, 5.0, 'go')
+    core = Controller(ControllerConfig(ki=4.0))
+    pd = Controller(ControllerConfig())
+    t0 = h.now_ns() - 10**9  # a clock jump backwards: the node's filters reset here
+    for k in range(40):
+        stamp = t0 + k * 1_000_000
+        expected = core.step((stamp - t0) * 1e-9, 0.1, 0.001 * k, 3.7e5, 3.7e5)
+        without = pd.step((stamp - t0) * 1e-9, 0.1, 0.001 * k, 3.7e5, 3.7e5)
+        cmd, _ = h.answer(h.state(0.001 * k, stamp_ns=stamp))
+        assert cmd.voltage == expected.command, k  # bit for bit
+    assert core.integral > 0.0 and expected.command > without.command
+    assert h.set(ki=0.0)[0].successful and h.get('ki') == [0.0]
+
+
 def test_parameters_refused_with_reason_and_applied_atomically(spawn, probe) -> None:
     """Invalid values change nothing and say why; an atomic set changes all at once."""
     h = Harness(probe, spawn)

@@ -101,9 +101,12 @@ def split_values(values: Mapping[str, Any]) -> tuple[ControllerConfig, dict[str,
 
 
 def startup_lines(config: ControllerConfig, gains_locked: bool) -> list[str]:
-    """The lines the node logs once at start (its type and gains; that they are locked)."""
+    """The lines the node logs once at start (its type and gains, with ``ki`` and its
+    anti-windup when it has an integral term, any type; that they are locked)."""
+    integral = (f' ki={config.ki} ({config.antiwindup_strategy}, kt={config.kt})'
+                if config.ka * config.ki != 0.0 else '')
     lines = [f'controller: {config.controller_type}, kp={config.kp} kd={config.kd} '
-             f'ka={config.ka} k_pf={config.k_pf}']
+             f'ka={config.ka} k_pf={config.k_pf}{integral}']
     if gains_locked:
         lines.append(f'gains locked (gains_locked is true): every change of '
                      f'{len(LOCKED_PARAMS)} controller parameters (gains, fuzzy sets, levels, '

@@ -1,4 +1,5 @@
-"""``controller``: the PD-like IT2-FLC (or T1-FLC, or PID) as a ROS 2 node.
+"""``controller``: the PD-like IT2-FLC (or T1-FLC, or PID; each with an optional integral) as
+a ROS 2 node.
 
 Subscribes ``state`` (pneu_msgs/ActuatorState, sensor QoS) and ``setpoint``
 (pneu_msgs/PositionSetpoint, reliable; its feed-forward velocity is not used); publishes

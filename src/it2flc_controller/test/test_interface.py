@@ -54,6 +54,9 @@ def test_declared_params_order_and_defaults(ctype: str) -> None:
     for name, gain in DEFAULT_GAINS[ctype].items():
         assert specs[name].default == gain
     assert specs['max_pressure_pa'].default == NODE_PARAMS['max_pressure_pa'].default
+    for name in ('ki', 'kt'):  # the integral of every type, described as such
+        assert 'pid only' not in specs[name].description, name
+    assert specs['ki'].description.endswith('[1/(m s)]') and specs['ki'].default == 0.0
 
 
 def test_declared_params_bad_type_names_it() -> None:
@@ -77,6 +80,10 @@ def test_startup_lines() -> None:
     lines = startup_lines(config, False)
     assert lines == [f'controller: it2, kp={config.kp} kd={config.kd} ka={config.ka} '
                      f'k_pf={config.k_pf}']
+    fuzzy_pi = ControllerConfig(controller_type='t1', ki=2.5, kt=40.0)
+    assert startup_lines(fuzzy_pi, False) == [
+        f'controller: t1, kp={fuzzy_pi.kp} kd={fuzzy_pi.kd} ka={fuzzy_pi.ka} k_pf=0.0 ki=2.5 '
+        '(back_calculation, kt=40.0)']
     locked = startup_lines(config, True)
     assert locked[0] == lines[0] and len(locked) == 2
     assert locked[1].startswith(f'gains locked (gains_locked is true): every change of '

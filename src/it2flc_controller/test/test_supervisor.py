@@ -119,6 +119,31 @@ def test_supervisor_clock_jump_and_plant_reset_reset_the_filters():
     assert sup.fault_count == 0
 
 
+@pytest.mark.parametrize('kind', ['it2', 't1', 'pid'])
+def test_supervisor_steps_the_integral_of_every_type_and_resets_it(kind):
+    """With ki > 0 the supervised core integrates for every type (its outputs equal a
+    Controller's); a plant reset forgets the integral (the next output is a fresh one's); a
+    parameter change to ki = 0 is accepted and drops it."""
+    cfg = ControllerConfig(controller_type=kind, ki=4.0)
+    ref = Controller(cfg)
+    sup = LoopSupervisor(cfg, now_ns=T0)
+    sup.on_setpoint(0.1, 0)
+    for k in range(30):
+        out = state(sup, T0 + k * MS, 0.001 * k).output
+        assert out == ref.step(k * MS * 1e-9, 0.1, 0.001 * k, P0, P0)
+    assert ref.integral > 0.0
+    res = state(sup, T0 + 30 * MS, 0.02, reset=True)
+    fresh = Controller(cfg)
+    assert res.output == fresh.step(0.0, 0.1, 0.02, P0, P0)
+    assert state(sup, T0 + 31 * MS, 0.02).output == fresh.step(MS * 1e-9, 0.1, 0.02, P0, P0)
+    assert fresh.integral > 0.0
+    assert sup.set_parameters({'ki': 0.0}) is None and sup.config.ki == 0.0
+    fresh.set_config(cfg.replace(ki=0.0))
+    assert state(sup, T0 + 32 * MS, 0.02).output == fresh.step(2 * MS * 1e-9, 0.1, 0.02, P0,
+                                                               P0)
+    assert fresh.integral == 0.0
+
+
 def test_supervisor_nonfinite_output_stops_and_resets(monkeypatch):
     """A non-finite computed command gives NONFINITE_OUTPUT and resets the filters."""
     sup = LoopSupervisor(ControllerConfig(), now_ns=T0)

@@ -185,7 +185,8 @@ def linear_record(config: ControllerConfig, params: PlantParams) -> dict[str, An
     Returns
     -------
     dict
-        The controller slopes, ``gain_margin`` [-] and ``gain_margin_db`` [dB],
+        The controller slopes and ``ki_v_per_m_s`` (of :func:`~ca_tuner.scoring.margins.loop_tf`),
+        ``gain_margin`` [-] and ``gain_margin_db`` [dB],
         ``phase_margin_deg`` [deg], ``delay_margin_s`` [s], ``gain_crossover_rad_s`` and
         ``phase_crossover_rad_s`` [rad/s] (:func:`pneu_plant_sim.linear.stability_margins`),
         ``closed_loop_stable``, ``closed_loop_poles_rad_s`` (``[re, im]``, slowest first) and

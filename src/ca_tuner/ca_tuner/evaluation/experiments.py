@@ -68,7 +68,7 @@ def tune_slot(ctype: str, structure: str, mode: Mode, budget: Budget, seed: int,
     the nominal-tuned config ``warm`` of the same type and structure. With ``margin_limits``
     the cost carries the margin constraints (:func:`ca_tuner.scoring.cost.make_cost`)."""
     names = slot_variables(ctype, structure)
-    space = offline_space(names)
+    space = offline_space(names, controller_type=ctype)
     base = ControllerConfig(controller_type=ctype)
     plants = None if mode == 'nominal' else robust_plants(budget.robust_corners)
     cost = make_cost(space, base, plants=plants, profile=Profile.step(0.1),

@@ -6,9 +6,10 @@ The loop (eq 12's ``Gc Gs Gd``, broken at the valve input) is linearized twice:
   (:func:`pneu_plant_sim.linear.plant_tf`, voltage to position [m/V]);
 * the controller by the slopes of its static control surface at ``e = de = 0``
   (:func:`linearize_controller`; exactly ``Ka Kp`` and ``Ka Kd`` for the PID), with its
-  derivative filter, the integral of the PID, the washed-out pressure feedback through eq (2)
-  and the zero-order hold's half-period delay as a first-order Pade approximant
-  (:func:`loop_tf`).
+  derivative filter, the integral term ``Ka Ki / s`` (every type with ``Ka Ki > 0``: the
+  integral path of the PID-like FLC bypasses the fuzzy surface), the washed-out pressure
+  feedback through eq (2) and the zero-order hold's half-period delay as a first-order Pade
+  approximant (:func:`loop_tf`).
 
 :func:`loop_margins` gives the gain, phase and delay margins of that loop
 (:func:`pneu_plant_sim.linear.stability_margins`, python-control) and whether its closed loop is
@@ -105,7 +106,7 @@ def _loop_polys(config: ControllerConfig, params: PlantParams, k_e: float, k_de:
     if config.k_pf > 0.0:
         pf = np.polymul([config.k_pf * config.tau_w, 0.0], [params.M, params.b, 0.0])
         num_c = np.polyadd(num_c, np.polymul(pf, [config.tau_d, 1.0]))
-    if config.controller_type == 'pid' and config.ki > 0.0:
+    if config.ka * config.ki > 0.0:  # the integral term of every type (controller.py)
         num_c = np.polyadd(np.polymul(num_c, [1.0, 0.0]),
                            np.polymul([config.ka * config.ki], den_c))
         den_c = np.polymul(den_c, [1.0, 0.0])
@@ -120,11 +121,14 @@ def loop_tf(config: ControllerConfig, params: PlantParams, dt_s: float = 1.0e-3
     """Open loop ``L(s)``, broken at the valve input, of the linearized controller and plant.
 
     ``L = [k_e + k_de s / (tau_d s + 1) + Ka Ki / s + k_pf tau_w s / (tau_w s + 1) (M s^2 + b s)]
-    G(s) P(s)`` with ``k_e, k_de`` from :func:`linearize_controller` (the integral term only
-    for ``'pid'``), the pressure term from eq (2) (``A (P1 - P2) = M x'' + b x'`` without a
-    load), ``G`` the voltage-to-position TF of :func:`pneu_plant_sim.linear.plant_tf` (eqs
-    8-11) at the plant's operating position and ``P = (1 - s dt/4) / (1 + s dt/4)`` the
-    first-order Pade approximant of the zero-order hold's half-period delay.
+    G(s) P(s)`` with ``k_e, k_de`` from :func:`linearize_controller` (the surface slopes for the
+    fuzzy types, ``Ka Kp`` and ``Ka Kd`` for ``'pid'``), the integral term ``Ka Ki / s`` for
+    every type with ``Ka Ki > 0`` (the integral integrates the error itself, so it is the same
+    term for the fuzzy types and the PID; none for ``Ki = 0``), the pressure term from eq (2)
+    (``A (P1 - P2) = M x'' + b x'`` without a load), ``G`` the voltage-to-position TF of
+    :func:`pneu_plant_sim.linear.plant_tf` (eqs 8-11) at the plant's operating position and
+    ``P = (1 - s dt/4) / (1 + s dt/4)`` the first-order Pade approximant of the zero-order
+    hold's half-period delay.
 
     Parameters
     ----------
@@ -138,11 +142,13 @@ def loop_tf(config: ControllerConfig, params: PlantParams, dt_s: float = 1.0e-3
     num, den : ndarray
         Polynomials of ``L`` (highest power first).
     info : dict
-        ``du_de_v_per_m``, ``du_dde_v_s_per_m``.
+        ``du_de_v_per_m``, ``du_dde_v_s_per_m`` (the slopes) and ``ki_v_per_m_s`` (``Ka Ki``,
+        the integral gain [V/(m s)]; 0 without an integral).
     """
     k_e, k_de = linearize_controller(config)
     num, den = _loop_polys(config, params, k_e, k_de, dt_s)
-    return num, den, {'du_de_v_per_m': k_e, 'du_dde_v_s_per_m': k_de}
+    return num, den, {'du_de_v_per_m': k_e, 'du_dde_v_s_per_m': k_de,
+                      'ki_v_per_m_s': config.ka * config.ki}
 
 
 def margins_of_tf(num: Array, den: Array) -> LoopMargins:

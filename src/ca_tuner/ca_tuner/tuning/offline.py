@@ -26,7 +26,13 @@ Default bounds (:data:`DEFAULT_BOUNDS`) are set for our plant's scaling (control
   10x the +-10 V limit (the surface's outer part always saturates);
 * ``k_pf`` in [0, 0.1] V/N, linear (0 is the paper's controller): 0.1 V/N turns a chamber
   pressure difference of 1 bar (106 N on the 10.6 cm^2 piston) into the full 10 V;
-* ``Ki`` in [0, 200] 1/(m s) (pid only), linear.
+* ``Ki`` in [0, 200] 1/(m s) for the PID, [0, 25] 1/(m s) for the fuzzy types
+  (:data:`TYPE_BOUNDS`), linear. ``Ki`` is scaled by ``Ka`` (the integral gain is ``Ka Ki``
+  [V/(m s)] for every type), and the default ``Ka`` is 1 for the PID but 8 V for the fuzzy
+  types, whose small-signal proportional gain (15.3 V/m) is about the PID's (15 V/m): both upper
+  bounds are an integral gain of 200 V/(m s) at the default ``Ka``, somewhat beyond where the
+  nominal phase margin falls below 45 deg at the default gains (129-146 V/(m s), every type;
+  ``scripts/integral_table.py``).
 
 The defaults (it2 ``kp = 5.5``, ``kd = 0.04``, ``ka = 8``) sit well inside, on a log scale.
 The gains trade off along a ridge (``Ka Kp`` sets the small-signal gain), which a log scale makes
@@ -74,8 +80,9 @@ from ca_tuner.tuning.warm_start import warm_start_point
 from it2flc_controller import PARAM_RANGES, ControllerConfig
 from it2flc_controller.errors import FuzzyError
 
-__all__ = ['CHECKPOINT_NAME', 'DEFAULT_BOUNDS', 'RUN_KEYS', 'OfflineSetup', 'load_params_yaml',
-           'offline_space', 'parse_bounds', 'run_offline', 'write_params_yaml']
+__all__ = ['CHECKPOINT_NAME', 'DEFAULT_BOUNDS', 'RUN_KEYS', 'TYPE_BOUNDS', 'OfflineSetup',
+           'load_params_yaml', 'offline_space', 'parse_bounds', 'run_offline',
+           'write_params_yaml']
 
 #: ``name: (lower, upper, log)`` default search bounds (module docstring); units of the
 #: ControllerConfig field.
@@ -86,6 +93,13 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float, bool]] = {
     'k_pf': (0.0, 0.1, False),
     'ki': (0.0, 200.0, False),
 }
+#: Per-type replacements of :data:`DEFAULT_BOUNDS` (module docstring): the fuzzy types' ``ki``
+#: for their ``Ka`` of about 8 V (the same integral gain ``Ka Ki`` <= 200 V/(m s) as the PID's
+#: bound at ``Ka = 1``).
+TYPE_BOUNDS: dict[str, dict[str, tuple[float, float, bool]]] = {
+    'it2': {'ki': (0.0, 25.0, False)},
+    't1': {'ki': (0.0, 25.0, False)},
+}
 
 CHECKPOINT_NAME = 'checkpoint.json'
 _CHECKPOINT_VERSION = 1
@@ -93,7 +107,8 @@ _CHECKPOINT_VERSION = 1
 
 # ------------------------------------------------------------------------------- helpers
 def offline_space(names: Sequence[str],
-                  bounds: dict[str, tuple[float, float]] | None = None) -> SearchSpace:
+                  bounds: dict[str, tuple[float, float]] | None = None,
+                  controller_type: str | None = None) -> SearchSpace:
     """The search space of ``names`` with :data:`DEFAULT_BOUNDS` and overrides ``bounds``.
 
     Parameters
@@ -105,6 +120,10 @@ def offline_space(names: Sequence[str],
         ``name: (lower, upper)`` overrides (keys as spelled in ``names``, case-insensitive).
         A variable without a default needs one. Log scale is kept where the default has it
         and the lower bound is positive.
+    controller_type : str, optional
+        The tuned controller's type: its :data:`TYPE_BOUNDS` replace the defaults (None: the
+        plain :data:`DEFAULT_BOUNDS`, e.g. for the tuner node, which does not know the live
+        controller's type; give ``Ki``'s bounds there for a fuzzy controller).
     """
     overrides = {k.lower(): v for k, v in (bounds or {}).items()}
     unknown = sorted(set(overrides) - {n.lower() for n in names})
@@ -114,7 +133,8 @@ def offline_space(names: Sequence[str],
     out = []
     for name in names:
         field_name, _ = resolve_variable(name)
-        default = DEFAULT_BOUNDS.get(field_name)
+        default = TYPE_BOUNDS.get(controller_type or '', {}).get(
+            field_name, DEFAULT_BOUNDS.get(field_name))
         if name.lower() in overrides:
             lo, hi = overrides[name.lower()]
             log = bool(default[2]) if default is not None else False
@@ -235,7 +255,8 @@ class OfflineSetup:
         except FuzzyError as err:
             msg = f'bad base parameters: {err}'
             raise TunerError(msg) from err
-        self.space = offline_space(names, parse_bounds(s['bounds']))
+        self.space = offline_space(names, parse_bounds(s['bounds']),
+                                   controller_type=self.base.controller_type)
         if s['ise_only']:
             weights = CostWeights.ise_only()
         else:

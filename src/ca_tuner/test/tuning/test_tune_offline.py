@@ -11,7 +11,12 @@ import yaml
 
 from ca_tuner.cli.tune_offline import main
 from ca_tuner.errors import TunerError
-from ca_tuner.tuning.offline import DEFAULT_BOUNDS, load_params_yaml, offline_space
+from ca_tuner.tuning.offline import (
+    DEFAULT_BOUNDS,
+    TYPE_BOUNDS,
+    load_params_yaml,
+    offline_space,
+)
 from it2flc_controller import DEFAULT_GAINS, ControllerConfig
 
 TINY = ['--population', '6', '--iterations', '3', '--t-end', '0.4', '--no-progress']
@@ -140,6 +145,19 @@ def test_offline_space_defaults() -> None:
     assert set(DEFAULT_BOUNDS) >= {'kp', 'kd', 'ka', 'k_pf'}
     with pytest.raises(TunerError, match='no default bounds'):
         offline_space(['tau_w'])
+
+
+def test_offline_space_ki_bounds_per_controller_type() -> None:
+    """Ki's default bounds are per type: the same integral gain Ka Ki <= 200 V/(m s) at the
+    default Ka (1 for the PID, 8 V for the fuzzy types); overrides still win."""
+    for kind in ('it2', 't1', 'pid'):
+        ka = ControllerConfig(controller_type=kind).ka
+        (lo, hi), = offline_space(['Ki'], controller_type=kind).bounds.tolist()
+        assert lo == 0.0 and ka * hi == pytest.approx(200.0)
+        assert offline_space(['Ki'], {'ki': (0.0, 3.0)}, controller_type=kind
+                             ).bounds.tolist() == [[0.0, 3.0]]
+    assert offline_space(['Ki']).bounds.tolist() == [[0.0, DEFAULT_BOUNDS['ki'][1]]]
+    assert set(TYPE_BOUNDS) <= {'it2', 't1', 'pid'}
 
 
 def test_tuning_from_default_gains_improves_cost(tmp_path: Path) -> None:

@@ -246,7 +246,7 @@ class BatchController:
 
     @property
     def integral(self) -> np.ndarray:
-        """PID integral states ``w`` [V], shape (B,) (0 where ``Ka Ki = 0``)."""
+        """Integral states ``w`` [V] of every type, shape (B,) (0 where ``Ka Ki = 0``)."""
         if self._fast is not None:
             integral: np.ndarray = self._state[self._fast.STATE_INTEGRAL].copy()
             return integral
@@ -352,12 +352,14 @@ class BatchController:
             w_tracked = w_new + gain * (self._last.command - self._last.cmd_unsat)
             w_new = np.where(col.back_calculation, w_tracked, w_new)
             w = np.where(col.has_integral & ~first & ~rest, w_new, w)  # frozen at rest
-        w = np.where(col.has_integral, w, 0.0)  # no integral term: PD (Ka Ki = 0) or fuzzy
+        w = np.where(col.has_integral, w, 0.0)  # no integral term: Ka Ki = 0 (any type)
         if self._any_fuzzy:
             x1 = np.clip(col.kp * e, col.universe_min, col.universe_max)
             x2 = np.clip(col.kd * de, col.universe_min, col.universe_max)
             z_l, z_r = compiled_eval_batch(self._fls, x1, x2)
             core_fuzzy = col.ka * (0.5 * (z_l + z_r))
+            if self._any_integral:  # PID-like FLC: w added only where there is one
+                core_fuzzy = np.where(col.has_integral, core_fuzzy + w, core_fuzzy)
         else:
             z_l = z_r = core_fuzzy = np.zeros(b)
         if self._any_pid:

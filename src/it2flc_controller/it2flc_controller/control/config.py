@@ -119,8 +119,10 @@ PARAM_RANGES: dict[str, ParamRange] = {
     'kp': ParamRange(0.0, 1.0e4, '1/m', 'error scaling into the universe (x1 = kp e)'),
     'kd': ParamRange(0.0, 1.0e3, 's/m', 'error-rate scaling into the universe (x2 = kd de)'),
     'ka': ParamRange(0.0, 1.0e3, 'V', 'output gain (u = ka (z_l + z_r) / 2, eq 19)'),
-    'ki': ParamRange(0.0, 1.0e5, '1/(m s)', 'pid only: integral gain (ka ki is in V/(m s))'),
-    'kt': ParamRange(0.0, 1.0e5, '1/s', 'pid only: anti-windup back-calculation gain'),
+    'ki': ParamRange(0.0, 1.0e5, '1/(m s)',
+                     'integral gain of every type: w integrates ka ki e [V/(m s)], 0 = none'),
+    'kt': ParamRange(0.0, 1.0e5, '1/s',
+                     'anti-windup back-calculation gain of the integral (acts when ka ki > 0)'),
     'e_centers': ParamRange(-100.0, 100.0, '-', 'centres of Low, Medium, High of x1'),
     'e_sigma_lower': ParamRange(1.0e-3, 100.0, '-', 'lower-MF sigmas of x1 sets'),
     'e_sigma_upper': ParamRange(1.0e-3, 100.0, '-', 'upper-MF sigmas of x1 sets'),
@@ -184,7 +186,8 @@ class ControllerConfig:
     ----------
     controller_type : str
         ``'it2'`` (IT2-FLC, the paper's), ``'t1'`` (type-1 FLC, same structure, zero
-        footprint) or ``'pid'`` (PID with anti-windup).
+        footprint) or ``'pid'``; each a PD (PD-like FLC) for ``ki = 0``, with an integral
+        path and its anti-windup for ``Ka Ki > 0``.
     kp : float
         Error scaling [1/m]. Default per type (:data:`DEFAULT_GAINS`, used when not given or
         ``None``): 5.5 for 'it2' and 4.5 for 't1' (the universe edge at e = 0.18 m and 0.22 m,
@@ -197,13 +200,20 @@ class ControllerConfig:
         small-signal proportional gain Ka Kp dz/dx1(0): 15.3 V/m for both defaults. 1 for
         'pid' (``kp``, ``kd`` are then the PD gains themselves).
     ki : float
-        PID integral gain [1/(m s)] (``Ka Ki`` in V/(m s)); ignored by the fuzzy types. 0 (the
-        default) is a PD: no integral state at all, whatever ``antiwindup_strategy``.
+        Integral gain [1/(m s)] of every type: the integral term ``w`` [V] integrates
+        ``Ka Ki e`` (``Ka Ki`` in V/(m s)) and is added to the PD part, ``Ka (Kp e + Kd de)``
+        for ``'pid'``, ``Ka z(Kp e, Kd de)`` for the fuzzy types (a PID-like fuzzy
+        controller: the PD-like FLC plus an integral path that bypasses the fuzzy system). 0
+        (the default) is the PD (PD-like FLC): no integral state at all, whatever
+        ``antiwindup_strategy``. Its scale differs by type: the fuzzy defaults' ``Ka`` is 8 V
+        and their small-signal proportional gain ``Ka Kp dz/dx1(0)`` 15.3 V/m, so the same
+        integral time ``T_i = (small-signal gain) / (Ka Ki)`` takes a fuzzy ``Ki`` about 8
+        times smaller than the PID's (``Ka = 1``).
     kt : float
-        PID back-calculation gain [1/s] (inverse tracking time constant); acts only when
-        ``Ka Ki > 0``.
+        Back-calculation gain [1/s] of the integral (inverse tracking time constant), every
+        type; acts only when ``Ka Ki > 0``.
     antiwindup_strategy : str
-        ``'back_calculation'`` or ``'none'`` (PID only).
+        ``'back_calculation'`` or ``'none'`` (the integral's anti-windup, every type).
     e_centers, de_centers : tuple of 3 float
         Centres of Low, Medium, High of ``x1 = Kp e`` and ``x2 = Kd de`` [-], increasing.
     e_sigma_lower, e_sigma_upper, de_sigma_lower, de_sigma_upper : tuple of 3 float
@@ -237,7 +247,7 @@ class ControllerConfig:
         spool from one control edge to the other.
     e_rest : float
         In-position band [m]: ``|e| < e_rest`` enters the rest zone, where the command is the
-        hold law (``k_rest``) and the PID integral is frozen. 0 (the default) is off.
+        hold law (``k_rest``) and the integral ``w`` is frozen. 0 (the default) is off.
     e_rest_hyst : float
         Hysteresis of the rest zone [m]: it is left when ``|e| > e_rest + e_rest_hyst``, so a
         piston held anywhere in the band by stiction stays held.

@@ -1,5 +1,9 @@
 """PD-like IT2 fuzzy controller (paper 2.2, Fig. 4) and its baselines behind one interface.
 
+Each type is a PD (the PD-like FLC of the paper for the fuzzy types) for ``Ki = 0`` and gets
+the same integral path ``w`` (with the same anti-windup and rest-zone freezing) for
+``Ka Ki > 0``: the PID-like fuzzy controller is the PD-like FLC plus an integral term.
+
 Signal flow of one step (all three ``controller_type`` values share it)::
 
     e  = r - y                                      error [m]
@@ -7,10 +11,11 @@ Signal flow of one step (all three ``controller_type`` values share it)::
          D(s) = s / (tau_d s + 1)                   (derivative_on = 'error' | 'measurement')
     x1 = sat(Kp e),  x2 = sat(Kd de)                scaled inputs, clipped to the universe [-]
     'it2': [z_l, z_r] = FLS(x1, x2)                 Table 2 rule base, KM (eqs 14-18)
-           core = Ka (z_l + z_r) / 2                eq 19 [V]
+           core = Ka (z_l + z_r) / 2 + w            eq 19 [V], plus the integral term
     't1' : same with zero footprint (sigma = (sigma_lower + sigma_upper)/2, level midpoints)
-    'pid': core = Ka (Kp e + Kd de) + w             w: integral term [V], back-calculation
-                                                    (none when Ka Ki = 0)
+    'pid': core = Ka (Kp e + Kd de) + w
+           w: integral term [V] of every type, back-calculation anti-windup
+              (no integral state when Ka Ki = 0: w = 0, the PD and the PD-like FLCs)
     F  = A (p1 - p2),  F_hp = W(s) F,  W(s) = tau_w s / (tau_w s + 1)   piston force [N]
     u  = core - k_pf F_hp                           normal law [V]
     compensation (every field 0 = off, below)       u -> u_c [V]
@@ -33,7 +38,7 @@ The hold law is sent without the overlap inverse: it acts through the valve's ow
 so it vents a loaded piston (``|k_rest F|`` beyond the dead band) and leaves the valve closed
 once the force is small, however noisy the pressures.
 
-In the rest zone the PID integral is frozen (neither the error nor the back-calculation moves
+In the rest zone the integral is frozen (neither the error nor the back-calculation moves
 it); the filters keep running, so the normal law resumes without a kick. The outputs
 ``error_rate``, ``z_lower``, ``z_upper`` and ``pressure_term`` are the normal law's also in the
 rest zone; ``cmd_unsat`` is always ``u_c``.
@@ -41,7 +46,10 @@ rest zone; ``cmd_unsat`` is always ``u_c``.
 Input scaling: ``Kp`` is in 1/m (``Kp e`` is in universe units), ``Kd`` in s/m, ``Ka`` in V per
 output unit. The PID baseline uses the same scaling with the linear surface ``z = x1 + x2``
 and no universe clipping, so ``Ka Kp`` is its proportional gain [V/m], ``Ka Kd`` its derivative
-gain [V s/m] and ``Ka Ki`` its integral gain [V/(m s)].
+gain [V s/m] and ``Ka Ki`` its integral gain [V/(m s)]. For the fuzzy types ``Ka Ki`` is the
+integral gain too [V/(m s)]: the integral path integrates the error itself, not a fuzzy output
+(it is not clipped to the universe), beside the small-signal PD gains ``Ka Kp dz/dx1`` and
+``Ka Kd dz/dx2`` of the surface at the origin.
 
 Pressure feedback (beyond the paper, off by default, ``k_pf = 0`` is exactly the paper's
 controller): the piston force ``A (p1 - p2)`` through a washout filter acts like acceleration
@@ -53,16 +61,18 @@ Discretization (backward Euler at the measured ``dt``)::
     de_k   = (tau_d de_{k-1} + s_k - s_{k-1}) / (tau_d + dt)      s = e or -y
     F_hp,k = tau_w / (tau_w + dt) (F_hp,{k-1} + F_k - F_{k-1})
     w_k    = w_{k-1} + dt Ka Ki e_k + min(kt dt, 1) (command_{k-1} - cmd_unsat_{k-1})
-                                                              if Ka Ki > 0, else w_k = 0
+                                                  if Ka Ki > 0 (any type), else w_k = 0
 
 The integral state ``w`` is the integral term itself [V]: the integral of
 ``Ka Ki e + kt (command - cmd_unsat)`` (back-calculation, ``kt = 1/T_t``; the term ``kt dt`` is
 capped at 1 so that a large ``kt dt`` cannot overshoot). As in textbook back-calculation
 (Astrom & Hagglund; control_toolbox ``Pid`` updates ``i_term`` only for a nonzero ``i_gain``),
-the tracking term only corrects an integrator that exists: with ``Ka Ki = 0`` (a PD) there is
-no integral state, ``w`` is exactly 0 whatever the saturation (otherwise the tracking term
-alone would integrate the saturation excess into a permanent offset), and a ``w`` left by an
-earlier config with ``Ki > 0`` is dropped at the next step.
+the tracking term only corrects an integrator that exists: with ``Ka Ki = 0`` (a PD, or a
+PD-like FLC) there is no integral state, ``w`` is exactly 0 whatever the saturation
+(otherwise the tracking term alone would integrate the saturation excess into a permanent
+offset), and a ``w`` left by an earlier config with ``Ki > 0`` is dropped at the next step.
+The fuzzy types add ``w`` to their core only when they have an integral state, so with
+``Ki = 0`` their outputs are those of the PD-like FLC bit for bit.
 
 The first step after construction or :meth:`Controller.reset` has no ``dt``: the rate and the
 washout output are 0 and the integrator does not move (no kick at start-up).
@@ -130,7 +140,7 @@ class ControllerConstants(NamedTuple):
     ka: float
     ki: float
     kt: float
-    has_integral: bool  # pid with Ka Ki > 0: has an integral state
+    has_integral: bool  # Ka Ki != 0 (any type): has an integral state
     back_calculation: bool  # antiwindup_strategy == 'back_calculation'
     derivative_on_measurement: bool
     tau_d: float
@@ -161,7 +171,7 @@ def controller_constants(config: ControllerConfig) -> ControllerConstants:
         is_pid=config.controller_type == 'pid', fls=fls, level_tables=(level_table(fls),),
         orders_lower=(fls.order_lower,), orders_upper=(fls.order_upper,),
         kp=config.kp, kd=config.kd, ka=config.ka, ki=config.ki, kt=config.kt,
-        has_integral=config.controller_type == 'pid' and config.ka * config.ki != 0.0,
+        has_integral=config.ka * config.ki != 0.0,
         back_calculation=config.antiwindup_strategy == 'back_calculation',
         derivative_on_measurement=config.derivative_on == 'measurement', tau_d=config.tau_d,
         universe_min=config.universe_min, universe_max=config.universe_max,
@@ -208,7 +218,8 @@ class Controller:
 
     @property
     def integral(self) -> float:
-        """PID integral state ``w`` [V] (the integral term; 0 without one, ``Ka Ki = 0``)."""
+        """Integral state ``w`` [V] of any type (the integral term; 0 without one,
+        ``Ka Ki = 0``)."""
         return self._integral
 
     @property
@@ -224,7 +235,7 @@ class Controller:
         self._error_rate = 0.0  # filtered de [m/s]
         self._force_prev = 0.0  # A (p1 - p2) [N]
         self._force_hp = 0.0  # washout output F_hp [N]
-        self._integral = 0.0  # PID integral term w [V]
+        self._integral = 0.0  # integral term w [V]
         self._rest = False  # in the rest zone (e_rest) at the last step
         self._last: StepOutput | None = None
 
@@ -300,7 +311,7 @@ class Controller:
                     gain = c.kt * dt
                     w = w + (gain if gain < 1.0 else 1.0) * (last.command - last.cmd_unsat)
         if not c.has_integral:
-            w = 0.0  # no integral term: a PD (Ka Ki = 0) or a fuzzy type
+            w = 0.0  # no integral term: a PD or a PD-like FLC (Ka Ki = 0)
         if c.is_pid:
             z_l = z_r = _NAN
             core = c.ka * (c.kp * e + c.kd * de) + w
@@ -313,6 +324,8 @@ class Controller:
             z_l, z_r = evaluate_levels(c.level_tables, 0, c.orders_lower, c.orders_upper, x1, x2,
                                        [0.0] * 5, [0.0] * 5)
             core = c.ka * (0.5 * (z_l + z_r))
+            if c.has_integral:  # the PID-like FLC (added only then: Ki = 0 stays bit for bit)
+                core = core + w
         pressure_term = c.k_pf * force_hp
         u = core - pressure_term
         if rest:

@@ -5,11 +5,12 @@ One call of :func:`batch_step` is one control step of ``B`` members, with the eq
 in the same order of floating-point operations as the reference engine: the fuzzy part is
 :func:`~it2flc_controller.fuzzy.compiled.evaluate_levels` compiled here (the same source the
 scalar controller runs as Python; the numpy twin is
-:func:`~it2flc_controller.fuzzy.compiled.compiled_eval_batch`), then PD/PID, back-calculation
-anti-windup (only for members with an integral state, ``Ka Ki != 0``; a PD's ``w`` stays
-exactly 0), the pressure-feedback washout and the friction and overlap compensation. The two
-engines differ only where the compiled ``exp`` and ``numpy.exp`` round differently (relative
-1e-15 on the command, 1e-12 in the tests).
+:func:`~it2flc_controller.fuzzy.compiled.compiled_eval_batch`), then PD/PID, the integral term
+of every type with its back-calculation anti-windup (only for members with an integral state,
+``Ka Ki != 0``; a PD's or PD-like FLC's ``w`` stays exactly 0), the pressure-feedback
+washout and the friction and overlap compensation. The two engines differ only where the
+compiled ``exp`` and ``numpy.exp`` round differently (relative 1e-15 on the command, 1e-12 in
+the tests).
 
 This module is the controller core's fast path, not a second controller: the constants come
 from :func:`~it2flc_controller.control.controller.controller_constants`
@@ -184,8 +185,8 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         e = r - y
         force = members[MEMBER_PISTON_AREA, b] * (inp[IN_P1, b] - inp[IN_P2, b])
         is_pid = members[MEMBER_IS_PID, b] != 0.0
-        # an integral state only with a nonzero integral gain Ka Ki (a PD has none)
-        has_integral = is_pid and ka * members[MEMBER_KI, b] != 0.0
+        # an integral state (any type) only with a nonzero integral gain Ka Ki (a PD has none)
+        has_integral = ka * members[MEMBER_KI, b] != 0.0
         w = state[STATE_INTEGRAL, b] if has_integral else 0.0
         e_rest = members[MEMBER_E_REST, b]
         rest = False  # rest zone with hysteresis (off for e_rest = 0)
@@ -223,6 +224,8 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
             z_l, z_r = _evaluate_levels(level_tables, b, order_lower, order_upper, x1, x2,
                                         f_lower, f_upper)
             core = ka * (0.5 * (z_l + z_r))
+            if has_integral:  # the PID-like FLC
+                core = core + w
         pressure_term = members[MEMBER_K_PF, b] * force_hp
         u = core - pressure_term
         if rest:

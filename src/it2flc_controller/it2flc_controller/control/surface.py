@@ -25,8 +25,8 @@ def control_surface(fls_or_config: IT2FLS | ControllerConfig, e_grid: npt.ArrayL
         A :class:`~.config.ControllerConfig`: the grids are the error ``e`` [m] and error
         rate ``de`` [m/s] and the result is the static command [V]:
         ``clip(Ka (z_l + z_r)/2, u_min, u_max)`` with the inputs scaled and clipped to the
-        universe (for ``'pid'`` the PD part ``Ka (Kp e + Kd de)``; no integral, no pressure
-        term).
+        universe (for ``'pid'`` the PD part ``Ka (Kp e + Kd de)``): the static PD part of
+        every type, without the integral term ``w`` (``ki``) and the pressure term.
     e_grid, de_grid : array_like, 1-D
 
     Returns
