@@ -291,3 +291,51 @@ def test_tuner_warm_start_incumbent_failing_margins_exits_2(spawn: Any, tmp_path
     assert f"tuner: error: warm start '{warm}': the incumbent" in log
     assert 'fails the margin check (margins: gain margin 4.43 dB < 6 dB' in log
     assert not (out / 'episodes.jsonl').exists()
+
+
+def test_tuner_node_tunes_set_shapes(spawn: Any, probe: Any, tmp_path: Path) -> None:
+    """Set-shape variables online: every candidate's arrays are set on the controller (none
+    refused), the bags score as logged, and the best shapes end on the controller and in
+    controller.yaml as the arrays they stand for (ca_tuner.scoring.variables)."""
+    from ca_tuner.tuning.offline import load_params_yaml
+    from ca_tuner.tuning.online import candidate_params
+    from it2flc_controller import ControllerConfig
+
+    _bring_up(spawn)
+    out = tmp_path / 'run'
+    summary = _run_tuner(spawn, out, [''],
+                         extra=('-p', "variables:=['kp', 'e_spread', 'e_fou', 'de_sigma']"))
+    episodes = summary['episodes']
+    assert len(episodes) == N_EPISODES
+    assert not [e for e in episodes if e['message'].startswith('refused')], episodes
+    _check_bags_score_as_logged(summary)
+    default = next(e for e in episodes if (e['generation'], e['candidate']) == (0, 0))
+    assert default['x'] == pytest.approx({'kp': 5.5, 'e_spread': 1.0, 'e_fou': 0.2,
+                                          'de_sigma': 0.5}, rel=1e-12)
+    arrays = candidate_params(summary['best_x'], ControllerConfig().to_params())
+    assert set(arrays) == {'kp', 'e_centers', 'e_sigma_lower', 'e_sigma_upper',
+                           'de_sigma_lower', 'de_sigma_upper'}
+    assert summary['applied'] == arrays
+    got = _controller_params(probe, '', list(arrays))
+    assert {k: (list(v) if not isinstance(v, float) else v) for k, v in got.items()} == arrays
+    params = load_params_yaml(out / 'controller.yaml')
+    assert {k: params[k] for k in arrays} == arrays
+
+
+def test_tuner_node_refuses_a_footprint_on_a_type_1_controller(spawn: Any, tmp_path: Path
+                                                                ) -> None:
+    """e_fou on a 't1' controller (no footprint): exit 2 before any episode, one error line
+    naming the variable and the type."""
+    spawn.start('pneu_plant_sim', 'plant_sim',
+                ['--ros-args', '-p', 'clock_mode:=lockstep'], label='plant_sim_t1')
+    spawn.start('it2flc_controller', 'controller',
+                ['--ros-args', '-p', 'use_sim_time:=true', '-p', 'controller_type:=t1'],
+                label='controller_t1')
+    out = tmp_path / 'run'
+    proc = spawn.start('ca_tuner', 'tuner', [
+        '--ros-args', '-p', f'output_dir:={out}', '-p', 'axis_timeout_s:=60.0',
+        '-p', "variables:=['t1_shapes', 'e_fou']"], label='tuner-t1')
+    assert proc.wait(90) == 2, spawn.log('tuner-t1')[-3000:]
+    log = spawn.log('tuner-t1')
+    assert "'e_fou': controller_type 't1' has no footprint of uncertainty" in log
+    assert not (out / 'episodes.jsonl').exists()

@@ -54,7 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='override search bounds, e.g. Kp=1:20 Ka=2:50')
     p.add_argument('--vars', default='Kp,Kd,Ka',
                    help='decision variables, comma separated (default: %(default)s; e.g. '
-                        'Kp,Kd,Ka,k_pf or e_sigma_upper[1])')
+                        'Kp,Kd,Ka,k_pf or e_sigma_upper[1]); set shapes e_spread, e_sigma, '
+                        'e_sigma_mid, e_sigma_outer, e_fou (it2 only) and the same for de; '
+                        'variable sets gains (kp,kd,ka), shapes (those of the controller '
+                        'type), it2_shapes, t1_shapes (gains + shapes), pid (kp,kd,ki,tau_d)')
     p.add_argument('--base-params', default=None, metavar='YAML',
                    help='controller parameter file to start from (ROS 2 params YAML)')
     p.add_argument('--warm-start', default=None, metavar='YAML',

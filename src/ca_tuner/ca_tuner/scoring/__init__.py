@@ -1,6 +1,6 @@
 """The scoring layer: step and tracking metrics, setpoint profiles, the closed-loop simulator
-(controller + plant core, batched and scalar), the small-signal loop margins and the cost
-functions built on them. No ROS.
+(controller + plant core, batched and scalar), the small-signal loop margins, the decision
+variables (config fields and set shapes) and the cost functions built on them. No ROS.
 
 The public names are re-exported here and imported on first use (PEP 562,
 :mod:`pneu_util.lazy`), so that importing
@@ -47,6 +47,13 @@ if TYPE_CHECKING:
         preset_for,
     )
     from ca_tuner.scoring.profile import Profile
+    from ca_tuner.scoring.variables import (
+        SHAPE_VARIABLES,
+        VARIABLE_SETS,
+        VariableMap,
+        expand_variables,
+        resolve,
+    )
 
 _EXPORTS = {
     'BatchCost': 'ca_tuner.scoring.cost',
@@ -69,6 +76,11 @@ _EXPORTS = {
     'margins_of_tf': 'ca_tuner.scoring.margins',
     'pair_members': 'ca_tuner.scoring.closed_loop',
     'preset_for': 'ca_tuner.scoring.presets',
+    'SHAPE_VARIABLES': 'ca_tuner.scoring.variables',
+    'VARIABLE_SETS': 'ca_tuner.scoring.variables',
+    'VariableMap': 'ca_tuner.scoring.variables',
+    'expand_variables': 'ca_tuner.scoring.variables',
+    'resolve': 'ca_tuner.scoring.variables',
     'resolve_variable': 'ca_tuner.scoring.cost',
     'rig_sensor': 'ca_tuner.scoring.noise',
     'simulate_closed_loop': 'ca_tuner.scoring.closed_loop',
@@ -80,9 +92,11 @@ _EXPORTS = {
 
 __all__ = ['BatchCost', 'ClosedLoopResult', 'CostEvaluation', 'CostWeights',
            'DEFAULT_FAILURE_COST', 'EpisodeNoise', 'MODES', 'MarginLimits', 'Profile',
-           'aggregate', 'is_controller_params_file', 'linearize_controller', 'loop_margins',
-           'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants', 'margins_of_tf',
-           'pair_members', 'preset_for', 'resolve_variable', 'rig_sensor',
+           'SHAPE_VARIABLES', 'VARIABLE_SETS', 'VariableMap',
+           'aggregate', 'expand_variables', 'is_controller_params_file', 'linearize_controller',
+           'loop_margins', 'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants',
+           'margins_of_tf', 'pair_members', 'preset_for', 'resolve', 'resolve_variable',
+           'rig_sensor',
            'simulate_closed_loop', 'simulate_scalar', 'step_metrics', 'tracking_metrics',
            'trajectory_cost']
 

@@ -51,14 +51,17 @@ the default gains in :mod:`ca_tuner.scoring.noise`). :meth:`BatchCost.without_no
 same cost without it. Without the option no noise is drawn and every cost is what it was.
 
 :func:`make_cost` maps decision variables by name to :class:`ControllerConfig` fields
-(case-insensitive: ``'Kp'`` -> ``kp``; ``'e_sigma_upper[1]'`` one element of a tuple field;
-``'e_sigma_upper'`` every element) and evaluates the whole population times the plants in one
-batched closed-loop run (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loop`).
+(:class:`ca_tuner.scoring.variables.VariableMap`, case-insensitive: ``'Kp'`` -> ``kp``;
+``'e_sigma_upper[1]'`` one element of a tuple field; ``'e_sigma_upper'`` every element; the
+set-shape variables ``'e_spread'``, ``'e_sigma'``, ``'e_fou'``, ...) and evaluates the whole
+population times the plants in one batched closed-loop run
+(:func:`ca_tuner.scoring.closed_loop.simulate_closed_loop`). A candidate whose values make an
+invalid config (e.g. centres not increasing) is infeasible: ``2 failure``, as above.
 
 This module is longer than 400 lines: one concept (the tuning cost, from trajectory metrics
 to the batched cost over a population and a set of plants), most of it docstrings with units.
 
-Length: about 610 lines, 70 of them the definition above; the per-trajectory cost, the aggregation
+Length: about 570 lines, 75 of them the definition above; the per-trajectory cost, the aggregation
 over plants, the margin penalty and the batched cost object are one definition of "the cost" and
 are read together.
 """
@@ -66,7 +69,6 @@ are read together.
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -84,6 +86,7 @@ from ca_tuner.scoring.margins import margin_plants as default_margin_plants
 from ca_tuner.scoring.metrics import step_metrics
 from ca_tuner.scoring.noise import EpisodeNoise
 from ca_tuner.scoring.profile import Profile
+from ca_tuner.scoring.variables import VariableMap, resolve_variable
 from it2flc_controller import ControllerConfig
 from it2flc_controller.errors import FuzzyError
 from pneu_plant_sim.errors import PlantError
@@ -222,43 +225,6 @@ def aggregate(costs: ArrayLike, mode: Mode) -> NDArray[np.float64]:
     raise TunerError(msg)
 
 
-_FIELDS = {f.name: f for f in fields(ControllerConfig)}
-_TUPLE_FIELDS = {name for name, v in ControllerConfig().to_params().items()
-                 if isinstance(v, list)}
-_NUMERIC = {name for name, v in ControllerConfig().to_params().items()
-            if not isinstance(v, str)}
-_INDEXED = re.compile(r'^([A-Za-z_][A-Za-z0-9_]*)\[(\d+)\]$')
-
-
-def resolve_variable(name: str) -> tuple[str, int | None]:
-    """Map a decision variable name to ``(ControllerConfig field, element index or None)``.
-
-    Case-insensitive: ``'Kp'`` -> ``('kp', None)``, ``'E_SIGMA_UPPER[1]'`` ->
-    ``('e_sigma_upper', 1)``; a tuple field without an index sets every element.
-
-    Raises
-    ------
-    TunerError
-        Unknown or non-numeric field, index on a scalar field or out of range.
-    """
-    m = _INDEXED.match(name.strip())
-    base, index = (m.group(1), int(m.group(2))) if m else (name.strip(), None)
-    key = base.lower()
-    if key not in _NUMERIC:
-        msg = (f'decision variable {name!r} is not a numeric ControllerConfig field; '
-               f'known: {sorted(_NUMERIC)!r}')
-        raise TunerError(msg)
-    if index is not None:
-        if key not in _TUPLE_FIELDS:
-            msg = f'decision variable {name!r}: {key!r} is a scalar field, no index allowed'
-            raise TunerError(msg)
-        n = len(getattr(ControllerConfig(), key))
-        if index >= n:
-            msg = f'decision variable {name!r}: index {index} outside 0..{n - 1}'
-            raise TunerError(msg)
-    return key, index
-
-
 def _plants(plants: PlantsArg, mode: Mode) -> tuple[list[str], list[PlantParams]]:
     if plants is None:
         if mode == 'nominal':
@@ -364,35 +330,22 @@ class BatchCost:
     sim_wall_s: float = 0.0
     metrics_wall_s: float = 0.0
     margins_wall_s: float = 0.0
-    _targets: list[tuple[str, int | None]] = field(default_factory=list, repr=False)
+    _map: VariableMap | None = field(default=None, repr=False)
+    _base_params: dict[str, Any] = field(default_factory=dict, repr=False)
     _stack_cache: dict[int, ParamArrays] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self.margin_limits is not None and not self.margin_plants:
             self.margin_plants = default_margin_plants()
-        self._targets = [resolve_variable(n) for n in self.space.names]
-        seen = [(f, i) for f, i in self._targets]
-        for k, t in enumerate(seen):
-            if t in seen[:k] or (t[1] is None and any(f == t[0] for f, _ in seen[:k])) or (
-                    t[1] is not None and (t[0], None) in seen[:k]):
-                msg = f'decision variables {self.space.names!r} set {t[0]!r} twice'
-                raise TunerError(msg)
+        # the variables checked together: known names, no conflicts, fit for the type
+        self._map = VariableMap(self.space.names, self.base_config.controller_type)
+        self._base_params = self.base_config.to_params()
 
     def config_for(self, x: ArrayLike) -> ControllerConfig:
         """The controller config of one candidate ``x`` (n,) (:class:`TunerError` if
         invalid)."""
-        row = np.asarray(x, dtype=float)
-        changes: dict[str, Any] = {}
-        for (name, idx), v in zip(self._targets, row):
-            if name in _TUPLE_FIELDS:
-                cur = list(changes.get(name, getattr(self.base_config, name)))
-                if idx is None:
-                    cur = [float(v)] * len(cur)
-                else:
-                    cur[idx] = float(v)
-                changes[name] = tuple(cur)
-            else:
-                changes[name] = float(v)
+        assert self._map is not None
+        changes = self._map.changes(np.asarray(x, dtype=float).tolist(), self._base_params)
         try:
             return self.base_config.replace(**changes)
         except FuzzyError as err:
@@ -534,8 +487,9 @@ def make_cost(
     Parameters
     ----------
     space : SearchSpace
-        Decision variables, named after :class:`ControllerConfig` fields (case-insensitive,
-        see :func:`resolve_variable`).
+        Decision variables: :class:`ControllerConfig` fields and set-shape variables
+        (case-insensitive, :mod:`ca_tuner.scoring.variables`); two that set the same value, or
+        a variable the base config's type lacks (``e_fou`` for ``'t1'``), are refused.
     base_config : ControllerConfig, optional
         Values of every other field (default ``ControllerConfig()``); its
         ``controller_type`` selects it2, t1 or pid.

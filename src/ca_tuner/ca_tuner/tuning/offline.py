@@ -33,13 +33,23 @@ Default bounds (:data:`DEFAULT_BOUNDS`) are set for our plant's scaling (control
   bounds are an integral gain of 200 V/(m s) at the default ``Ka``, somewhat beyond where the
   nominal phase margin falls below 45 deg at the default gains (129-146 V/(m s), every type;
   ``scripts/integral_table.py``).
+* ``tau_d`` in [2e-4, 0.02] s, log: the derivative filter from a fifth of the 1 ms period
+  (practically a plain difference) to a corner at 50 rad/s, at the pneumatic mode (45 rad/s);
+* the set-shape variables (:mod:`ca_tuner.scoring.variables`, unitless, in the scaled inputs):
+  ``{e,de}_spread`` in [0.25, 2], log: Low and High at a quarter of the universe edge (the
+  surface saturates there, near a relay) to twice the edge (the outer sets' peaks beyond the
+  clip); ``{e,de}_sigma`` (and ``_sigma_mid``, ``_sigma_outer``) in [0.1, 1.5], log:
+  neighbours (spread 1) crossing at grade 4e-6 (a staircase surface) to 0.95 (flat, heavily
+  overlapping sets), 0.61 at the default 0.5; ``{e,de}_fou`` in [0, 0.9], linear: no footprint
+  (the type-1 sets) to a lower MF a tenth as wide as the mid (default 0.2: sigmas 0.4 / 0.6).
 
-The defaults (it2 ``kp = 5.5``, ``kd = 0.04``, ``ka = 8``) sit well inside, on a log scale.
+The defaults (it2 ``kp = 5.5``, ``kd = 0.04``, ``ka = 8``; spread 1, sigma 0.5, footprint 0.2,
+``tau_d`` 2 ms) sit well inside, on a log scale.
 The gains trade off along a ridge (``Ka Kp`` sets the small-signal gain), which a log scale makes
 straight; a random scan of 2000 candidates on the nominal plant put every good candidate
 inside these boxes, away from the edges except ``Ka`` with pressure feedback.
 
-This module is about 480 lines: the run, its settings (with the warm start's) and outputs;
+This module is about 510 lines: the run, its settings (with the warm start's) and outputs;
 the plots are in :mod:`ca_tuner.tuning.offline_plots`, the warm-start file in
 :mod:`ca_tuner.tuning.warm_start` and the command line in :mod:`ca_tuner.cli.tune_offline`.
 """
@@ -70,11 +80,12 @@ from ca_tuner.optim.trust import (
     warm_start_solver,
 )
 from ca_tuner.records import TuneResult
-from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost, resolve_variable
+from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost
 from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.scoring.noise import EpisodeNoise
 from ca_tuner.scoring.presets import read_param_file
 from ca_tuner.scoring.profile import Profile
+from ca_tuner.scoring.variables import SHAPE_VARIABLES, VariableMap, expand_variables, resolve
 from ca_tuner.tuning.offline_plots import plot_run
 from ca_tuner.tuning.warm_start import warm_start_point
 from it2flc_controller import PARAM_RANGES, ControllerConfig
@@ -92,6 +103,9 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float, bool]] = {
     'ka': (1.0, 100.0, True),
     'k_pf': (0.0, 0.1, False),
     'ki': (0.0, 200.0, False),
+    'tau_d': (2.0e-4, 0.02, True),
+    # the set-shape variables, unitless (ca_tuner.scoring.variables.SHAPE_VARIABLES)
+    **{name: (v.lower, v.upper, v.log) for name, v in SHAPE_VARIABLES.items()},
 }
 #: Per-type replacements of :data:`DEFAULT_BOUNDS` (module docstring): the fuzzy types' ``ki``
 #: for their ``Ka`` of about 8 V (the same integral gain ``Ka Ki`` <= 200 V/(m s) as the PID's
@@ -114,8 +128,8 @@ def offline_space(names: Sequence[str],
     Parameters
     ----------
     names : sequence of str
-        Decision variables (ControllerConfig fields, case-insensitive, see
-        :func:`ca_tuner.scoring.cost.resolve_variable`), kept as spelled.
+        Decision variables (ControllerConfig fields and set-shape variables, case-insensitive,
+        :mod:`ca_tuner.scoring.variables`; variable sets expanded first), kept as spelled.
     bounds : dict, optional
         ``name: (lower, upper)`` overrides (keys as spelled in ``names``, case-insensitive).
         A variable without a default needs one. Log scale is kept where the default has it
@@ -130,11 +144,13 @@ def offline_space(names: Sequence[str],
     if unknown:
         msg = f'bounds given for {unknown!r}, which are not decision variables {list(names)!r}'
         raise TunerError(msg)
+    VariableMap(names)  # known names, none setting a value another one sets
     out = []
     for name in names:
-        field_name, _ = resolve_variable(name)
-        default = TYPE_BOUNDS.get(controller_type or '', {}).get(
-            field_name, DEFAULT_BOUNDS.get(field_name))
+        target = resolve(name)
+        key = target.field if target.shape is None else target.shape.name
+        assert key is not None
+        default = TYPE_BOUNDS.get(controller_type or '', {}).get(key, DEFAULT_BOUNDS.get(key))
         if name.lower() in overrides:
             lo, hi = overrides[name.lower()]
             log = bool(default[2]) if default is not None else False
@@ -144,7 +160,7 @@ def offline_space(names: Sequence[str],
         else:
             msg = f'no default bounds for {name!r}: give them with --bounds {name}=LO:HI'
             raise TunerError(msg)
-        rng = PARAM_RANGES[field_name]
+        rng = PARAM_RANGES[key] if target.shape is None else target.shape.valid
         if lo < rng.min or hi > rng.max:
             msg = (f'bounds [{lo!r}, {hi!r}] of {name!r} leave the valid range '
                    f'[{rng.min!r}, {rng.max!r}] {rng.unit}')
@@ -255,6 +271,10 @@ class OfflineSetup:
         except FuzzyError as err:
             msg = f'bad base parameters: {err}'
             raise TunerError(msg) from err
+        # variable sets (it2_shapes, shapes, ...) expanded for the base's type; the variables
+        # checked against it (no e_fou for t1)
+        names = expand_variables(names, self.base.controller_type)
+        VariableMap(names, self.base.controller_type)
         self.space = offline_space(names, parse_bounds(s['bounds']),
                                    controller_type=self.base.controller_type)
         if s['ise_only']:
@@ -293,7 +313,11 @@ class OfflineSetup:
         if self.incumbent is not None:
             self.x_base = self.incumbent
         else:
-            x_base = [self._base_value(n) for n in self.space.names]
+            try:
+                x_base = VariableMap(self.space.names).values(self.base.to_params())
+            except TunerError as err:
+                msg = f'the base parameters cannot start the run: {err}'
+                raise TunerError(msg) from err
             self.x_base = self.space.clip(np.asarray(x_base, dtype=float))
         self.reevaluate = int(s.get('reevaluate') or 0)
         if self.reevaluate < 0:
@@ -304,12 +328,6 @@ class OfflineSetup:
                                               iterations=s['iterations'])
         if self.method == 'ca':
             self.solver_kw.update(alpha=s['alpha'], beta=s['beta'], acceptance=s['acceptance'])
-
-    def _base_value(self, name: str) -> float:
-        field_name, idx = resolve_variable(name)
-        v = getattr(self.base, field_name)
-        return float(v[0] if idx is None and isinstance(v, tuple)
-                     else (v[idx] if idx is not None else v))
 
 
 def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = False,

@@ -61,7 +61,8 @@ from ca_tuner.jsonio import write_json_atomic
 from ca_tuner.optim.methods import check_method, optimize
 from ca_tuner.optim.space import SearchSpace
 from ca_tuner.records import StepMetrics, Trace, TuneResult
-from ca_tuner.scoring.cost import CostWeights, resolve_variable, trajectory_cost
+from ca_tuner.scoring.cost import CostWeights, trajectory_cost
+from ca_tuner.scoring.variables import VariableMap
 
 __all__ = [
     'CHECKPOINT_NAME', 'COSTS', 'LOG_NAME', 'EpisodeRecord', 'EpisodeScore', 'OnlineTuning',
@@ -176,27 +177,19 @@ def bag_cost(path: Path | str, weights: CostWeights, *, completed: bool = True,
 def candidate_params(x: Mapping[str, float], base: Mapping[str, Any]) -> dict[str, Any]:
     """Controller parameters that set candidate ``x`` (decision variables by name).
 
-    Names follow :func:`ca_tuner.scoring.cost.resolve_variable`: ``'kp'`` (case-insensitive) sets a
-    scalar parameter, ``'e_sigma_upper[1]'`` one element of an array parameter (the others
-    from ``base``, the controller's current values), ``'e_sigma_upper'`` every element.
+    Names and mapping are those of :class:`ca_tuner.scoring.variables.VariableMap` (the
+    batched cost's): ``'kp'`` (case-insensitive) sets a scalar parameter,
+    ``'e_sigma_upper[1]'`` one element of an array parameter (the others from ``base``, the
+    controller's current values), ``'e_sigma_upper'`` every element, a set-shape variable
+    (``'e_spread'``, ``'e_sigma'``, ``'e_fou'``, ...) the arrays it shapes.
+
+    Raises
+    ------
+    TunerError
+        An unknown name, two variables that set the same value, an array parameter that
+        ``base`` holds as a scalar.
     """
-    out: dict[str, Any] = {}
-    for name, value in x.items():
-        field_name, index = resolve_variable(name)
-        base_value = out.get(field_name, base.get(field_name))
-        if isinstance(base_value, (list, tuple)):
-            arr = [float(v) for v in base_value]
-            if index is None:
-                arr = [float(value)] * len(arr)
-            else:
-                arr[index] = float(value)
-            out[field_name] = arr
-        elif index is not None:
-            msg = f'{name!r}: the controller has no array parameter {field_name!r}'
-            raise TunerError(msg)
-        else:
-            out[field_name] = float(value)
-    return out
+    return VariableMap(list(x)).changes(list(x.values()), base)
 
 
 # ------------------------------------------------------------------------------ records

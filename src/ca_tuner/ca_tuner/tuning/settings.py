@@ -21,6 +21,7 @@ from ca_tuner.errors import TunerError
 from ca_tuner.optim.methods import check_method
 from ca_tuner.optim.trust import DEFAULT_RADIUS, DEFAULT_WIDEN
 from ca_tuner.scoring.margins import MarginLimits
+from ca_tuner.scoring.variables import expand_variables
 from ca_tuner.tuning.episode_monitor import SafetyLimits
 from ca_tuner.tuning.offline import load_params_yaml, offline_space
 from ca_tuner.tuning.online import COSTS
@@ -55,7 +56,9 @@ PARAMS: dict[str, tuple[Any, str]] = {
     'reevaluate': (0, 'noisy episodes: re-evaluations of the incumbent per generation after the '
                       'first [-]; the best gains are then the candidate of lowest mean cost '
                       'over >= 2 episodes (0: off, the lowest single episode)'),
-    'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1])'),
+    'variables': (['kp', 'kd', 'ka'], 'controller parameters to tune (e.g. e_sigma_upper[1]), '
+                                      'set-shape variables (e_spread, e_sigma, e_fou, de_...) '
+                                      'or variable sets (gains, it2_shapes, t1_shapes, pid)'),
     'lower_bounds': (DOUBLE_ARRAY, 'lower bounds per variable, unit of each parameter '
                                    '(empty: defaults)'),
     'upper_bounds': (DOUBLE_ARRAY, 'upper bounds per variable, unit of each parameter '
@@ -123,7 +126,9 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
     empty array as ``[]``), checked.
 
     Namespaces are normalized to ``'/name'`` (``''`` for the root); keys added: ``'space'``,
-    the search space of ``variables`` with the bounds given, or the defaults of
+    the search space of ``variables`` (variable sets expanded,
+    :func:`ca_tuner.scoring.variables.expand_variables`; the bounds one per expanded
+    variable) with the bounds given, or the defaults of
     :func:`~ca_tuner.tuning.offline.offline_space` when both bound arrays are empty;
     ``'incumbent'`` (the warm start's values of the variables, or None) and
     ``'warm_start_params'`` (the file's parameters, or None); ``'margin_limits'``
@@ -136,9 +141,11 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
         Naming the bad value: an unknown method, repeated or no namespaces, unknown storage
         or cost, a non-positive time or limit of :data:`POSITIVE`, ``max_retries < 0``,
         ``iterations < 0``, ``population < 2``, ``reevaluate < 0``, bounds not one per
-        variable; a warm-start file that cannot be read, lacks a variable or holds a value
-        outside the bounds; a trust region radius <= 0 or widening factor < 1; an unknown
-        ``margin_check`` or a negative margin limit.
+        variable; an unknown variable, two that set the same value, the set ``shapes`` (it
+        needs the controller type: name ``it2_shapes`` or ``t1_shapes``); a warm-start file
+        that cannot be read, lacks a variable, holds a value outside the bounds or arrays a
+        set-shape variable cannot represent; a trust region radius <= 0 or widening factor < 1;
+        an unknown ``margin_check`` or a negative margin limit.
     """
     s = {name: values[name] for name in PARAMS}
     check_method(s['method'])
@@ -157,7 +164,10 @@ def check_settings(values: Mapping[str, Any]) -> dict[str, Any]:
         raise TunerError(f"max_retries {s['max_retries']!r} and iterations "
                          f"{s['iterations']!r} must be >= 0, population "
                          f"{s['population']!r} >= 2")
-    lo, hi, names = list(s['lower_bounds']), list(s['upper_bounds']), list(s['variables'])
+    # variable sets (it2_shapes, t1_shapes, gains, pid) expanded; 'shapes' needs the type,
+    # which only the axes tell (the type check itself: online_checks)
+    names = expand_variables(list(s['variables']))
+    lo, hi = list(s['lower_bounds']), list(s['upper_bounds'])
     if len(lo) != len(hi) or (lo and len(lo) != len(names)):
         raise TunerError(f'lower_bounds {lo!r} and upper_bounds {hi!r} need one value per '
                          f'variable {names!r} (or both empty for the defaults)')

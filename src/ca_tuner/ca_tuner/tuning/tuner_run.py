@@ -213,10 +213,15 @@ class TunerRun:
         names = list(ControllerConfig().to_params())
         space = s['space']
         x0 = None
-        current = candidate_values(space.names, self._base)
-        if s['include_current'] and space.contains(current):
+        try:
+            current: list[float] | None = candidate_values(space.names, self._base)
+        except TunerError:  # arrays a set shape cannot represent; a cold start checked them
+            if s['incumbent'] is None:
+                raise
+            current = None  # a warm start does not use them
+        if current is not None and s['include_current'] and space.contains(current):
             x0 = [current]
-        elif s['include_current']:
+        elif current is not None and s['include_current']:
             self.warn(f'current gains {current} lie outside the bounds '
                       f'{space.bounds.tolist()}: not a candidate')
         tuning = OnlineTuning(space, out, self._episode, len(self.axes), log=self.log,
@@ -224,6 +229,7 @@ class TunerRun:
                               precheck=self._checks.precheck,
                               refused=refused_cost(self.weights))
         start = s['incumbent'] if s['incumbent'] is not None else current
+        assert start is not None  # a cold start has the current values (else raised above)
         self._incumbent = {n: float(v) for n, v in zip(space.names, start, strict=True)}
         for record in tuning.records:  # a resumed run: the best scored episode so far
             self._offer(record)

@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 
 from ca_tuner.errors import TunerError
 from ca_tuner.optim.space import SearchSpace
-from ca_tuner.scoring.cost import resolve_variable
 from ca_tuner.scoring.margins import MarginLimits, margins_at_plants
+from ca_tuner.scoring.variables import VariableMap
 from ca_tuner.tuning.online import candidate_params
 from it2flc_controller import ControllerConfig
 from it2flc_controller.errors import FuzzyError
@@ -40,22 +40,21 @@ MARGIN_CHECKS = ('auto', 'on', 'off')
 
 
 def candidate_values(names: Sequence[str], params: Mapping[str, Any]) -> list[float]:
-    """Values of the decision variables ``names`` in the parameters ``params`` (names as
-    :func:`~ca_tuner.scoring.cost.resolve_variable` reads them: ``'Kp'`` is ``kp``,
-    ``'e_sigma_upper[1]'`` one element; an array without index gives its first element).
+    """Values of the decision variables ``names`` in the parameters ``params``
+    (:meth:`ca_tuner.scoring.variables.VariableMap.values`: ``'Kp'`` is ``kp``,
+    ``'e_sigma_upper[1]'`` one element, an array without index its common element,
+    ``'e_spread'`` the ``s`` of symmetric centres ``(-s, 0, s)``, ``'e_sigma'`` the common mid
+    sigma, ``'e_fou'`` the common footprint).
 
     Raises
     ------
     KeyError
         A parameter that ``params`` lacks.
+    TunerError
+        Arrays that a variable cannot represent (e.g. asymmetric centres for ``e_spread``),
+        naming the variable and the arrays; conflicting names.
     """
-    out = []
-    for name in names:
-        field_name, index = resolve_variable(name)
-        value = params[field_name]
-        out.append(float(value[0 if index is None else index]
-                         if isinstance(value, (list, tuple)) else value))
-    return out
+    return VariableMap(names).values(params)
 
 
 def warm_start_point(params: Mapping[str, Any], space: SearchSpace, source: str
@@ -63,11 +62,15 @@ def warm_start_point(params: Mapping[str, Any], space: SearchSpace, source: str
     """The incumbent of a warm start: the values of ``space``'s variables in the parameter
     file ``params`` (read from ``source``, named in the errors), inside the bounds.
 
+    A value within ``1e-9`` of the box width outside a bound (the rounding of a set-shape
+    variable read back from the arrays it wrote at that bound) is taken as the bound.
+
     Raises
     ------
     TunerError
-        The file lacks a tuned variable, holds a value that is not a number, or a value
-        outside the search space bounds.
+        The file lacks a tuned variable, holds a value that is not a number, arrays that a
+        set-shape variable cannot represent (asymmetric centres, sets of different sigmas:
+        no projection, tune the indexed fields), or a value outside the search space bounds.
     """
     out = []
     for var in space.variables:
@@ -77,14 +80,18 @@ def warm_start_point(params: Mapping[str, Any], space: SearchSpace, source: str
             msg = (f'warm-start file {source!r} has no value for the tuned variable '
                    f'{var.name!r} (parameter {err.args[0]!r})')
             raise TunerError(msg) from err
+        except TunerError as err:
+            msg = f'warm-start file {source!r}: {err}'
+            raise TunerError(msg) from err
         except (TypeError, ValueError, IndexError) as err:
             msg = f'warm-start file {source!r}: {var.name!r} is not a number: {err}'
             raise TunerError(msg) from err
-        if not (math.isfinite(value) and var.lower <= value <= var.upper):
+        slack = 1.0e-9 * (var.upper - var.lower)
+        if not (math.isfinite(value) and var.lower - slack <= value <= var.upper + slack):
             msg = (f'warm-start file {source!r}: {var.name} = {value!r} lies outside the search '
                    f'space bounds [{var.lower!r}, {var.upper!r}] {var.unit}'.rstrip())
             raise TunerError(msg)
-        out.append(value)
+        out.append(min(max(value, var.lower), var.upper))
     return np.array(out, dtype=float)
 
 
@@ -176,19 +183,30 @@ def online_checks(settings: Mapping[str, Any], base: Mapping[str, Any]) -> Onlin
     """The margin pre-check and the warm start's checks of checked tuner ``settings`` against
     the first controller's parameters ``base``.
 
-    An incumbent that fails the margin pre-check is an error (the run would start from a
-    candidate it refuses); a warm-start file whose other controller parameters differ from
-    the controller's is a warning (the incumbent is run with the controller's).
+    Variables that the controller's type lacks (``e_fou`` for a ``'t1'``, a set shape for a
+    ``'pid'``) are an error; so are, on a cold start, current arrays that a set-shape variable
+    cannot represent (the start would not be the controller's own). An incumbent that fails
+    the margin pre-check is an error (the run would start from a candidate it refuses); a
+    warm-start file whose other controller parameters differ from the controller's is a
+    warning (the incumbent is run with the controller's).
     """
     limits = settings.get('margin_limits')
     check = None if limits is None else MarginCheck(limits, base)
     incumbent = settings.get('incumbent')
     warnings: list[str] = []
+    names = list(settings['space'].names)
+    try:  # the variables fit the controller's type (no e_fou on a 't1', no shapes on a 'pid')
+        variables = VariableMap(names, base.get('controller_type'))
+    except TunerError as err:
+        return OnlineChecks(check, f'variables {names}: {err}', warnings)
     if incumbent is None:
+        try:  # a cold start begins at the controller's values: they must be representable
+            variables.values(base)
+        except (KeyError, TunerError) as err:
+            return OnlineChecks(check, f"the controller's current parameters: {err}", warnings)
         return OnlineChecks(check, None, warnings)
     source = settings['warm_start']
-    names = list(settings['space'].names)
-    tuned = {resolve_variable(n)[0] for n in names}
+    tuned = set(variables.fields)
     file_params = settings.get('warm_start_params') or {}
     differ = sorted(k for k, v in file_params.items()
                     if k in base and k not in tuned and _differs(v, base[k]))

@@ -117,6 +117,28 @@ def test_online_candidate_params_sets_array_elements() -> None:
         'kp': 2.0, 'e_sigma_upper': [0.5, 0.9, 0.7]}
 
 
+def test_online_candidate_params_set_shapes() -> None:
+    """Set-shape variables give the controller the arrays the batched cost builds (the same
+    VariableMap), the other elements from the base; conflicts are refused."""
+    from ca_tuner.scoring.cost import make_cost
+    from ca_tuner.tuning.offline import offline_space
+    from it2flc_controller import ControllerConfig
+
+    base = ControllerConfig().to_params()
+    x = {'kp': 6.0, 'e_spread': 0.5, 'e_sigma': 0.25, 'e_fou': 0.6, 'de_sigma_mid': 0.8}
+    params = candidate_params(x, base)
+    assert params == {
+        'kp': 6.0, 'e_centers': [-0.5, 0.0, 0.5],
+        'e_sigma_lower': pytest.approx([0.1, 0.1, 0.1]),
+        'e_sigma_upper': pytest.approx([0.4, 0.4, 0.4]),
+        'de_sigma_lower': pytest.approx([0.4, 0.64, 0.4]),
+        'de_sigma_upper': pytest.approx([0.6, 0.96, 0.6])}
+    cfg = make_cost(offline_space(list(x))).config_for(list(x.values()))
+    assert ControllerConfig.from_params({**base, **params}) == cfg
+    with pytest.raises(TunerError, match="'e_spread' and 'e_centers\\[1\\]' set"):
+        candidate_params({'e_spread': 0.5, 'e_centers[1]': 0.1}, base)
+
+
 WARM = {**CA, 'incumbent': [10.0, 0.3], 'trust_radius': 0.3}
 
 

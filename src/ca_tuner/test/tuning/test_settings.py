@@ -227,3 +227,61 @@ def test_online_checks_refuse_a_failing_incumbent_and_warn_on_other_params(tmp_p
     assert ok.error is None and ok.warnings == [] and ok.precheck is not None
     cold = online_checks(check_settings(_defaults()), base)
     assert cold == (None, None, [])
+
+
+def test_variable_sets_and_shape_variables() -> None:
+    """The variables parameter takes variable sets (expanded, the bounds one per expanded
+    variable) and set-shape variables; 'shapes' needs the controller type; conflicts fail."""
+    s = check_settings(_defaults(variables=['it2_shapes']))
+    assert s['space'].names == ('kp', 'kd', 'ka', 'e_spread', 'e_sigma', 'e_fou', 'de_spread',
+                                'de_sigma', 'de_fou')
+    assert s['space'].bounds[3].tolist() == [0.25, 2.0]
+    s = check_settings(_defaults(variables=['kp', 'e_fou'], lower_bounds=[1.0, 0.1],
+                                 upper_bounds=[10.0, 0.5]))
+    assert s['space'].bounds.tolist() == [[1.0, 10.0], [0.1, 0.5]]
+    with pytest.raises(TunerError, match="'shapes' depends on the controller type"):
+        check_settings(_defaults(variables=['kp', 'shapes']))
+    with pytest.raises(TunerError, match="'e_sigma' and 'e_sigma_upper\\[0\\]' set "
+                                         'e_sigma_upper\\[0\\] twice'):
+        check_settings(_defaults(variables=['e_sigma', 'e_sigma_upper[0]']))
+
+
+def test_warm_start_recovers_shape_variables(tmp_path: Any) -> None:
+    """A warm-start file with symmetric arrays gives the set-shape variables' values (at a
+    bound too); asymmetric arrays are an error naming the file, variable and arrays."""
+    path = _warm_file(tmp_path, kp=7.0, e_centers=[-0.6, 0.0, 0.6],
+                      e_sigma_lower=[0.1, 0.1, 0.1], e_sigma_upper=[0.3, 0.3, 0.3],
+                      de_centers=[-2.0, 0.0, 2.0])
+    s = check_settings(_defaults(variables=['kp', 'e_spread', 'e_sigma', 'e_fou', 'de_spread'],
+                                 margin_check='off'))
+    assert s['incumbent'] is None
+    s = check_settings(_defaults(variables=['kp', 'e_spread', 'e_sigma', 'e_fou', 'de_spread'],
+                                 warm_start=path, margin_check='off'))
+    assert s['incumbent'] == pytest.approx([7.0, 0.6, 0.2, 0.5, 2.0], rel=1e-12)
+    assert s['incumbent'][4] == 2.0  # de_spread at its upper bound
+    bad = _warm_file(tmp_path, e_centers=[-1.0, 0.0, 0.8])
+    with pytest.raises(TunerError, match=f"warm-start file '{bad}': 'e_spread' needs symmetric "
+                                         'centres'):
+        check_settings(_defaults(variables=['e_spread'], warm_start=bad))
+
+
+def test_online_checks_refuse_variables_the_type_lacks(tmp_path: Any) -> None:
+    """Before any episode: e_fou on a 't1' controller, a set shape on a 'pid', or (cold start)
+    current arrays a set shape cannot represent are errors naming them."""
+    from ca_tuner.tuning.warm_start import online_checks
+    from it2flc_controller import ControllerConfig
+
+    s = check_settings(_defaults(variables=['it2_shapes']))
+    t1 = ControllerConfig(controller_type='t1').to_params()
+    checks = online_checks(s, t1)
+    assert checks.error is not None and "'e_fou': controller_type 't1' has no footprint" in \
+        checks.error
+    pid = ControllerConfig(controller_type='pid').to_params()
+    error = online_checks(check_settings(_defaults(variables=['de_sigma'])), pid).error
+    assert error is not None and "controller_type 'pid' has no fuzzy sets" in error
+    asym = {**ControllerConfig().to_params(), 'de_centers': [-1.0, 0.2, 1.0]}
+    error = online_checks(s, asym).error
+    assert error is not None and error.startswith("the controller's current parameters: "
+                                                  "'de_spread' needs symmetric centres")
+    assert online_checks(s, ControllerConfig().to_params()).error is None
+    assert online_checks(check_settings(_defaults(variables=['t1_shapes'])), t1).error is None

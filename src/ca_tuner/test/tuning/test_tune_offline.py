@@ -112,7 +112,13 @@ def test_base_params_yaml_is_the_start(tmp_path: Path) -> None:
     (['--bounds', 'Kp5:1'], 'NAME=LO:HI'),
     (['--bounds', 'Ki=0:1'], 'not decision variables'),
     (['--vars', 'Kp,gain'], 'not a numeric ControllerConfig field'),
-    (['--vars', 'tau_d'], 'no default bounds'),
+    (['--vars', 'tau_w'], 'no default bounds'),
+    (['--vars', 'kp,e_fou', '--controller-type', 't1'],
+     "'e_fou': controller_type 't1' has no footprint of uncertainty"),
+    (['--vars', 'e_spread,e_centers[2]'], "'e_spread' and 'e_centers[2]' set e_centers[2] twice"),
+    (['--vars', 'shapes', '--controller-type', 'pid'], "'pid' has no fuzzy sets"),
+    (['--vars', 'e_spread', '--base-params', 'ASYM'], 'the base parameters cannot start the run: '
+                                                      "'e_spread' needs symmetric centres"),
     (['--bounds', 'Kp=0:1e6'], 'leave the valid range'),
     (['--resume'], 'cannot read checkpoint'),
     (['--step', '0'], '--step'),
@@ -121,6 +127,9 @@ def test_base_params_yaml_is_the_start(tmp_path: Path) -> None:
 def test_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                               argv: list[str], match: str) -> None:
     """Bad arguments: exit code 2 and a one-line message, no traceback."""
+    asym = tmp_path / 'asym.yaml'
+    asym.write_text('/**:\n  ros__parameters:\n    e_centers: [-1.0, 0.1, 1.0]\n')
+    argv = [str(asym) if a == 'ASYM' else a for a in argv]
     assert main(['--out', str(tmp_path / 'x'), '--no-progress', *argv]) == 2
     err = capsys.readouterr().err
     assert match in err and 'Traceback' not in err
@@ -258,3 +267,49 @@ def test_margins_option_gives_gains_that_pass_the_margins(tmp_path: Path) -> Non
     assert violation(tmp_path / 'plain') > 0.0
     assert violation(tmp_path / 'm') == 0.0
     assert _json(tmp_path / 'm')['settings']['margins'] is True
+
+
+def test_shape_run_writes_a_file_the_controller_accepts_and_warm_starts(tmp_path: Path) -> None:
+    """--vars Kp,Kd,Ka,shapes: the run tunes the set shapes too, never ends above its start,
+    and writes a controller.yaml that ControllerConfig and the controller node's parameters
+    take (types, ranges); a warm start from it recovers the set-shape variables."""
+    from it2flc_controller.interface import declared_params, split_values
+
+    out = tmp_path / 'shapes'
+    assert main(['--out', str(out), *TINY, '--no-plots', '--seed', '4', '--vars',
+                 'Kp,Kd,Ka,shapes']) == 0
+    d = _json(out)
+    names = ['Kp', 'Kd', 'Ka', 'e_spread', 'e_sigma', 'e_fou', 'de_spread', 'de_sigma',
+             'de_fou']
+    assert [v['name'] for v in d['space']] == names
+    assert d['start']['x'] == {'Kp': 5.5, 'Kd': 0.04, 'Ka': 8.0, 'e_spread': 1.0,
+                               'e_sigma': pytest.approx(0.5), 'e_fou': pytest.approx(0.2),
+                               'de_spread': 1.0, 'de_sigma': pytest.approx(0.5),
+                               'de_fou': pytest.approx(0.2)}
+    assert d['best']['cost'] <= d['start']['cost']
+    params = load_params_yaml(out / 'controller.yaml')
+    cfg = ControllerConfig.from_params(params)
+    best = d['best']['x']
+    s, m, f = best['e_spread'], best['e_sigma'], best['e_fou']
+    assert cfg.e_centers == pytest.approx((-s, 0.0, s))
+    assert cfg.e_sigma_lower == pytest.approx((m * (1 - f),) * 3)
+    assert cfg.e_sigma_upper == pytest.approx((m * (1 + f),) * 3)
+    declared = declared_params(cfg.controller_type)
+    for name, value in params.items():
+        if name == 'controller_type':
+            continue
+        spec = declared[name]
+        assert type(value) is type(spec.default), name
+        if isinstance(value, list):
+            assert all(type(v) is float for v in value), name
+        elif spec.float_range is not None:
+            assert spec.float_range[0] <= value <= spec.float_range[1], name
+    assert split_values(params)[0] == cfg
+
+    warm = tmp_path / 'warm'
+    assert main(['--out', str(warm), '--population', '4', '--iterations', '1', '--t-end', '0.4',
+                 '--no-progress', '--no-plots', '--vars', ','.join(names), '--warm-start',
+                 str(out / 'controller.yaml')]) == 0
+    dw = _json(warm)
+    assert dw['warm_start']['incumbent'] == pytest.approx(best, rel=1e-9)
+    assert dw['start']['cost'] == pytest.approx(d['best']['cost'], rel=1e-9)
