@@ -35,8 +35,11 @@ Array = NDArray[np.float64]
 
 REPORT_VERSION = 1
 CONTROLLER_TYPES = ('it2', 't1', 'pid')
-#: ``'paper'``: PD-like, no pressure feedback (k_pf = 0); ``'pf'``: k_pf tuned as well.
-STRUCTURES = ('paper', 'pf')
+#: Structure for structure, the same for every type: ``'paper'``: PD-like, no pressure
+#: feedback (k_pf = 0), no integral; ``'pf'``: k_pf tuned as well; ``'pfi'``: k_pf and the
+#: integral gain Ki tuned as well (the fuzzy types' integral path is the PID's: doc/controller.md,
+#: 'Integral action').
+STRUCTURES = ('paper', 'pf', 'pfi')
 TUNING_MODES: tuple[Mode, ...] = ('nominal', 'worst')
 PRIMARY_MODE = 'worst'
 PRIMARY = 'it2_pf_worst'
@@ -54,7 +57,8 @@ PAPER_TABLE5: dict[str, dict[str, Any]] = {
 }
 
 LABELS = {'it2': 'IT2-FLC', 't1': 'T1-FLC', 'pid': 'PID'}
-STRUCT_LABELS = {'paper': 'paper (k_pf = 0)', 'pf': 'pressure feedback'}
+STRUCT_LABELS = {'paper': 'paper (k_pf = 0)', 'pf': 'pressure feedback',
+                 'pfi': 'pressure feedback + integral'}
 COLORS = {'it2': 'tab:blue', 't1': 'tab:orange', 'pid': 'tab:green'}
 
 
@@ -170,16 +174,21 @@ def slot_label(key: str) -> str:
 def short_label(key: str) -> str:
     """The short label of a slot key for figure legends."""
     ctype, structure, _ = key.split('_')
-    return f'{LABELS[ctype]} {"+PF" if structure == "pf" else "(paper)"}'
+    return f'{LABELS[ctype]} {_SHORT_STRUCT[structure]}'
+
+
+_SHORT_STRUCT = {'paper': '(paper)', 'pf': '+PF', 'pfi': '+PF+I'}
 
 
 def slot_variables(ctype: str, structure: str) -> list[str]:
-    """The tuned variables of a slot: Kp, Kd, Ka, and Ki (PID) and k_pf (pressure feedback)."""
+    """The tuned variables of a slot: Kp, Kd, Ka; k_pf (structures ``'pf'``, ``'pfi'``) and Ki
+    (``'pfi'``), whatever the type (``ctype`` is kept for the signature's callers)."""
+    del ctype  # the same structure for every type
     names = ['Kp', 'Kd', 'Ka']
-    if ctype == 'pid':
-        names.append('Ki')
-    if structure == 'pf':
+    if structure in ('pf', 'pfi'):
         names.append('k_pf')
+    if structure == 'pfi':
+        names.append('Ki')
     return names
 
 

@@ -119,7 +119,8 @@ def load_tuning(path: Path) -> Tuned:
     if mode not in TUNING_MODES:
         msg = f'--from-tuning {str(path)!r}: mode {mode!r} is not one of {TUNING_MODES!r}'
         raise TunerError(msg)
-    structure = 'pf' if any(n.lower() == 'k_pf' for n in names) else 'paper'
+    lowered = {n.lower() for n in names}
+    structure = ('pfi' if 'ki' in lowered else 'pf') if 'k_pf' in lowered else 'paper'
     key = slot_key(cfg.controller_type, structure, mode)
     hist = [g['best_cost'] for g in d.get('generations', [])]
     return Tuned(key, cfg, {

@@ -44,7 +44,8 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
 
     def style(key: str) -> dict[str, Any]:
         ctype, structure, _ = key.split('_')
-        return {'color': COLORS[ctype], 'ls': '-' if structure == 'pf' else '--', 'lw': 1.2,
+        return {'color': COLORS[ctype], 'ls': {'pf': '-', 'pfi': ':'}.get(structure, '--'),
+                'lw': 1.2,
                 'label': short_label(key)}
 
     def save(fig: Any, name: str) -> None:
@@ -213,6 +214,24 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
     for a in (a1, a2):
         a.grid(True, which='both', alpha=0.3)
     save(fig, 'bode.png')
+
+    # 9 the price of robustness: worst-corner phase margin against worst-corner settling
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    markers = {'paper': 's', 'pf': 'o', 'pfi': '^'}
+    for key in order:
+        ctype, structure, slot_mode = key.split('_')
+        pm = rep['linear']['controllers'][key]['corners_min_phase_margin_deg']
+        ts = rep['variation']['controllers'][key]['max_settling_time_corners_s']
+        filled = slot_mode == PRIMARY_MODE
+        ax.plot([pm], [min(float(ts), 3.0)], ls='none', marker=markers.get(structure, 'x'),
+                ms=7, color=COLORS[ctype], mfc=COLORS[ctype] if filled else 'none',
+                label=short_label(key) if filled else None)
+    ax.set_xlabel('smallest phase margin over the 32 corners [deg]')
+    ax.set_ylabel('worst 2 % settling, 0.1 m step [s] (3 = never)')
+    ax.set_title('the price of robustness (filled: robust-tuned, open: nominal-tuned)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    save(fig, 'robustness.png')
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, key in zip(axes, (PRIMARY, PRIMARY.replace('it2', 't1')), strict=True):

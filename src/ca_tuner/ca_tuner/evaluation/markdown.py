@@ -7,7 +7,14 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from ca_tuner.evaluation.common import PRIMARY, PRIMARY_MODE, fmt, slot_label, to_float
+from ca_tuner.evaluation.common import (
+    PRIMARY,
+    PRIMARY_MODE,
+    STRUCTURES,
+    fmt,
+    slot_label,
+    to_float,
+)
 
 __all__ = ['markdown_report']
 
@@ -16,6 +23,28 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
     return '\n'.join(lines) + '\n'
+
+
+def _structure_comparison(rep: dict[str, Any], order: Sequence[str]) -> str:
+    """IT2 against T1 and PID, structure for structure: the worst-corner costs (section 6) of
+    the robust-tuned slots and IT2's difference to the better of the others [%]."""
+    var = rep['variation']['controllers']
+    rows = []
+    for structure in STRUCTURES:
+        keys = {t: f'{t}_{structure}_worst' for t in ('it2', 't1', 'pid')}
+        if not all(k in order for k in keys.values()):
+            continue
+        cost = {t: to_float(var[k]['worst_corner_cost_m2s']) for t, k in keys.items()}
+        other = min(cost['t1'], cost['pid'])
+        rel = 100.0 * (cost['it2'] - other) / other if other > 0 else math.nan
+        rows.append([structure, fmt(cost['it2'], 4), fmt(cost['t1'], 4), fmt(cost['pid'], 4),
+                     fmt(rel, 3)])
+    if not rows:
+        return ''
+    return ('**Structure for structure** (robust-tuned, the same cost and budget for each): '
+            'worst-corner cost [m^2 s] and IT2 against the better of T1 and PID (negative: '
+            'IT2 is better).\n\n'
+            + _table(['structure', 'IT2', 'T1', 'PID', 'IT2 vs best other [%]'], rows))
 
 
 def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
@@ -68,7 +97,8 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     w = rep['cost']['weights']
     add(f'Cultural algorithm (Table 3: beta 0.5, alpha 0.3, acceptance 0.35), population '
         f'{b["population"]}, {b["iterations"]} iterations, started from the controller '
-        f'defaults, for each of 3 controllers x 2 structures x 2 costs = 12 tunings. '
+        f'defaults, for each of 3 controllers x {len(STRUCTURES)} structures x 2 costs = '
+        f'{3 * len(STRUCTURES) * 2} tunings. '
         f'**One cost for all**: `{rep["cost"]["definition"]}` with w_os = {w["overshoot"]} s, '
         f'a_os = {w["overshoot_allow"]} (no overshoot allowance: the paper claims none), '
         f'w_sat = {w["saturation"]} s, w_sse = {w["sse"]} s, failures (end stop, divergence) '
@@ -79,8 +109,10 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
         ', its initial population holding the defaults and the nominal-tuned gains. Chosen '
         'because the budget allows both: a robust tuning costs ~1 min here, a nominal one a '
         'few seconds. The robust-tuned controllers are the primary ones in sections 3-9. Decision '
-        'variables: Kp, Kd, Ka (paper structure), + k_pf (pressure feedback); the PID also '
-        'tunes Ki. Bounds: `tune_offline.DEFAULT_BOUNDS`.\n')
+        'variables, structure for structure and the same for every type: Kp, Kd, Ka (paper '
+        'structure), + k_pf (pressure feedback, `pf`), + k_pf and Ki (pressure feedback and '
+        'integral action, `pfi`: the fuzzy types with the PID\'s integral path). Bounds: '
+        '`tune_offline.DEFAULT_BOUNDS` and `TYPE_BOUNDS`.\n')
     ml = rep['cost'].get('margin_limits')
     if ml:
         add(f'**Margin constraints on** (`--margins`): every tuning cost adds a penalty unless '
@@ -280,6 +312,11 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
                 'DM [ms]', 'w_gc [rad/s]', 'slowest CL pole', 'stable', 'corners min GM [dB]',
                 'corners min PM [deg]', 'corners min DM [ms]', 'corners unstable'], rows))
     add('![bode](bode.png)\n\n![surface](surface.png)\n')
+    add('**The price of robustness**: the smallest phase margin over the 32 corners against '
+        'the worst 2 % settling time of the 0.1 m step over them (section 6), one point per '
+        'tuned controller (filled: tuned robust, open: tuned nominal).\n')
+    add('![robustness](robustness.png)\n')
+    add(_structure_comparison(rep, order))
 
     # 10
     ra = rep['real_axis']

@@ -66,12 +66,12 @@ def test_evaluate_report_has_every_section_and_figure(report: tuple[Path, dict[s
 
 
 def test_evaluate_json_keys_are_stable(report: tuple[Path, dict[str, Any]]) -> None:
-    """Top-level keys, 12 controllers (3 types x 2 structures x 2 costs) in every section."""
+    """Top-level keys, 18 controllers (3 types x 3 structures x 2 costs) in every section."""
     _, rep = report
     assert set(rep) == TOP_KEYS
     keys = rep['controllers']
-    assert len(keys) == 12 and PRIMARY in keys
-    assert {k.split('_')[1] for k in keys} == {'paper', 'pf'}
+    assert len(keys) == 18 and PRIMARY in keys
+    assert {k.split('_')[1] for k in keys} == {'paper', 'pf', 'pfi'}
     assert {k.split('_')[2] for k in keys} == {'nominal', 'worst'}
     for name in ('step_50mm', 'step_100mm', 'step_200mm'):
         for k in keys:
@@ -86,10 +86,14 @@ def test_evaluate_json_keys_are_stable(report: tuple[Path, dict[str, Any]]) -> N
         tuning = rep['tuning'][k]
         assert len(tuning['history_m2s']) == rep['budget']['iterations'] + 1
         assert tuning['cost_m2s'] == min(tuning['history_m2s'])
-        # the paper structure never has pressure feedback
-        assert ('k_pf' in tuning['x']) == (k.split('_')[1] == 'pf')
+        # the paper structure never has pressure feedback; only pfi integrates, every type
+        structure = k.split('_')[1]
+        assert ('k_pf' in tuning['x']) == (structure in ('pf', 'pfi'))
+        assert ('Ki' in tuning['x']) == (structure == 'pfi')
         if 'k_pf' not in tuning['x']:
             assert tuning['config']['k_pf'] == 0.0
+        if 'Ki' not in tuning['x']:
+            assert tuning['config']['ki'] == 0.0
     assert rep['table5']['paper'] == PAPER_TABLE5
     assert PAPER_TABLE5['it2_flc']['rise_time_s'] == 0.471
 
