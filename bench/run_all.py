@@ -1,8 +1,8 @@
 """``make bench``: every benchmark of the suite, one after the other, each printing its table.
 
 Each benchmark measures its baseline in the same run and prints the ratio. Options are passed
-on: ``make bench ARGS=--quick`` shortens the ROS real-time runs to 10 s and runs the episodes
-benchmark on 3 seeds instead of 10.
+on: ``make bench ARGS=--quick`` shortens the ROS real-time runs to 10 s, runs the episodes
+benchmark on 3 seeds instead of 10 and the distributed benchmark on small problems.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHES = ['bench_plant.py', 'bench_controller.py', 'bench_tuning.py', 'bench_episodes.py',
-           'bench_warm_start.py', 'bench_moves.py',
+           'bench_warm_start.py', 'bench_moves.py', 'bench_distributed.py',
            'bench_ros.py', 'bench_soak.py']
 
 
@@ -34,7 +34,7 @@ def main() -> int:
         print(f'\n## {name}', flush=True)
         args = [sys.executable, str(path)] + (['--quick'] if quick and name in (
             'bench_ros.py', 'bench_tuning.py', 'bench_episodes.py', 'bench_moves.py',
-            'bench_soak.py') else [])
+            'bench_distributed.py', 'bench_soak.py') else [])
         if subprocess.call(args) != 0:
             failed.append(name)
     if failed:

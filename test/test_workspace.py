@@ -30,7 +30,8 @@ AMENT_PYTHON_PACKAGES = PACKAGES[1:]
 #: top-level import name -> the rosdep key that package.xml declares for it. ROS 2 packages are
 #: keys under their own name; Python distributions under rosdep's ``python3-*`` keys
 #: (``rosbags`` and python-control's ``control`` are served by pip only:
-#: ``python3-rosbags-pip``, ``python3-control-pip``). The workspace's own packages
+#: ``python3-rosbags-pip``, ``python3-control-pip``; so are ``dask`` and ``distributed``,
+#: ``python3-dask-pip``, ``python3-distributed-pip``). The workspace's own packages
 #: map to themselves (added below). An import missing here fails the test: add its key.
 IMPORT_KEYS = {
     'ament_index_python': 'ament_index_python',
@@ -45,6 +46,8 @@ IMPORT_KEYS = {
     'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs',
     'cmaes': 'python3-cmaes-pip',
+    'dask': 'python3-dask-pip',
+    'distributed': 'python3-distributed-pip',
     'hypothesis': 'python3-hypothesis',
     'matplotlib': 'python3-matplotlib',
     'numba': 'python3-numba',

@@ -22,6 +22,8 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-cmaes-pip</exec_depend>
   <exec_depend>python3-optuna-pip</exec_depend>
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

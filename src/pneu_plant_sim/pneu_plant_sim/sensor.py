@@ -92,7 +92,8 @@ class SensorModel:
                          self.q_p2 if self.q_p2 > 0.0 else self.q_pressure,
                          self.q_spool])
 
-    def apply(self, x: np.ndarray, rng: np.random.Generator | int | None = None) -> np.ndarray:
+    def apply(self, x: np.ndarray, rng: np.random.Generator | int | None = None, *,
+              normals: np.ndarray | None = None) -> np.ndarray:
         """Measured copy of state(s) ``x`` (shape (..., 5), or (..., 6) with the supply
         reservoir pressure, which is returned unchanged).
 
@@ -105,6 +106,10 @@ class SensorModel:
         x : ndarray, shape (..., 5) or (..., 6)
         rng : numpy.random.Generator or int or None
             Noise source (only drawn from when some noise std is positive).
+        normals : ndarray, shape (..., 5), optional
+            The standard normal draws to use instead of drawing from ``rng`` (e.g. drawn ahead
+            for many samples, or from one stream per group of states); the same numbers as
+            ``rng.standard_normal(x[..., :5].shape)`` give the same result.
         """
         x = np.array(x, dtype=np.float64, copy=True)
         if x.shape[-1:] not in ((N_STATE,), (N_STATE_SUPPLY,)):
@@ -113,8 +118,16 @@ class SensorModel:
         meas = x[..., :N_STATE]
         std = self.std
         if np.any(std > 0.0):
-            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-            meas = meas + gen.standard_normal(meas.shape) * std
+            if normals is not None:
+                draws = np.asarray(normals, dtype=np.float64)
+                if draws.shape != meas.shape:
+                    raise PlantError(f'normals must have the shape {meas.shape!r} of the '
+                                     f'states, got {draws.shape!r}')
+            else:
+                gen = rng if isinstance(rng, np.random.Generator) \
+                    else np.random.default_rng(rng)
+                draws = gen.standard_normal(meas.shape)
+            meas = meas + draws * std
         q = self.steps
         if np.any(q > 0.0):
             qs = np.where(q > 0.0, q, 1.0)

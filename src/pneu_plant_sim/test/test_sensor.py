@@ -81,6 +81,21 @@ def test_a_reservoir_column_passes_through_and_draws_stay_the_same():
         sm.apply(np.zeros(7))
 
 
+def test_normals_drawn_ahead_give_the_same_measurement():
+    """normals= uses the given standard normals: those a generator would draw give its
+    result, bit for bit; a shape other than the states' is refused, naming both."""
+    sm = SensorModel(noise_position=1e-5, noise_pressure=300.0, q_pressure=244.0)
+    x = np.tile(STATE, (8, 1))
+    drawn = sm.apply(x, np.random.default_rng(9))
+    ahead = np.random.default_rng(9).standard_normal((3, 8, N_STATE))
+    np.testing.assert_array_equal(sm.apply(x, normals=ahead[0]), drawn)
+    assert not np.array_equal(sm.apply(x, normals=ahead[1]), drawn)
+    np.testing.assert_array_equal(SensorModel(q_position=1e-3).apply(x, normals=ahead[0]),
+                                  SensorModel(q_position=1e-3).apply(x))
+    with pytest.raises(PlantError, match=r'normals must have the shape \(8, 5\).*\(8, 4\)'):
+        sm.apply(x, normals=np.zeros((8, 4)))
+
+
 def test_chamber_sensor_parameters_of_plant_sim():
     """noise.noise_p1, noise_p2, q_p1, q_p2 are plant_sim parameters, validated like the
     others; the old names keep their meaning."""

@@ -102,6 +102,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='for a noisy cost: re-evaluate the incumbent N times in every batch '
                         'after the first; the result is then the candidate of lowest mean cost '
                         'over at least 2 evaluations, not the luckiest one (default 0: off)')
+    p.add_argument('--dask', default=None, metavar='local|ADDRESS',
+                   help='evaluate the populations on a Dask distributed cluster, in chunks of '
+                        'rows, one per worker: local (a LocalCluster of worker processes on '
+                        'this machine) or the scheduler address of a running cluster (e.g. '
+                        'tcp://host:8786); the same results, bit for bit (default: in this '
+                        'process)')
+    p.add_argument('--dask-workers', type=int, default=None, metavar='N',
+                   help='with --dask local: worker processes (default: every local core)')
     p.add_argument('--stop-after', type=int, default=None, metavar='N',
                    help='stop after N generations in this invocation, keep the checkpoint '
                         '(continue with --resume)')
@@ -122,7 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return run_offline(Path(ns.out), settings, resume=ns.resume,
                            base_params_file=ns.base_params, baselines=ns.baselines,
                            plots=not ns.no_plots, progress=not ns.no_progress,
-                           stop_after=ns.stop_after)
+                           stop_after=ns.stop_after, dask=ns.dask,
+                           dask_workers=ns.dask_workers)
     except TunerError as err:
         print(f'tune_offline: error: {err}', file=sys.stderr)
         return 2

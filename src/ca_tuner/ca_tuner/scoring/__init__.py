@@ -1,6 +1,7 @@
 """The scoring layer: step and tracking metrics, setpoint profiles, the closed-loop simulator
 (controller + plant core, batched and scalar), the small-signal loop margins, the decision
-variables (config fields and set shapes) and the cost functions built on them. No ROS.
+variables (config fields and set shapes) and the cost functions built on them, in process or
+on a Dask distributed cluster. No ROS.
 
 The public names are re-exported here and imported on first use (PEP 562,
 :mod:`pneu_util.lazy`), so that importing
@@ -31,6 +32,7 @@ if TYPE_CHECKING:
         resolve_variable,
         trajectory_cost,
     )
+    from ca_tuner.scoring.distributed import DaskCluster, DaskEvaluator
     from ca_tuner.scoring.margins import (
         MarginLimits,
         linearize_controller,
@@ -61,6 +63,8 @@ _EXPORTS = {
     'CostEvaluation': 'ca_tuner.scoring.cost',
     'CostWeights': 'ca_tuner.scoring.cost',
     'DEFAULT_FAILURE_COST': 'ca_tuner.scoring.cost',
+    'DaskCluster': 'ca_tuner.scoring.distributed',
+    'DaskEvaluator': 'ca_tuner.scoring.distributed',
     'EpisodeNoise': 'ca_tuner.scoring.noise',
     'MODES': 'ca_tuner.scoring.cost',
     'MarginLimits': 'ca_tuner.scoring.margins',
@@ -91,8 +95,8 @@ _EXPORTS = {
 }
 
 __all__ = ['BatchCost', 'ClosedLoopResult', 'CostEvaluation', 'CostWeights',
-           'DEFAULT_FAILURE_COST', 'EpisodeNoise', 'MODES', 'MarginLimits', 'Profile',
-           'SHAPE_VARIABLES', 'VARIABLE_SETS', 'VariableMap',
+           'DEFAULT_FAILURE_COST', 'DaskCluster', 'DaskEvaluator', 'EpisodeNoise', 'MODES',
+           'MarginLimits', 'Profile', 'SHAPE_VARIABLES', 'VARIABLE_SETS', 'VariableMap',
            'aggregate', 'expand_variables', 'is_controller_params_file', 'linearize_controller',
            'loop_margins', 'loop_tf', 'make_cost', 'margin_plants', 'margins_at_plants',
            'margins_of_tf', 'pair_members', 'preset_for', 'resolve', 'resolve_variable',

@@ -49,7 +49,7 @@ tests check that both batched engines agree with it.
 This module is longer than 400 lines: one concept (the closed loop), two engines that the tests
 compare sample for sample, kept side by side so that they stay alike.
 
-Length: about 510 lines, 55 of them the description above; the batched and the scalar loop stay
+Length: about 550 lines, 55 of them the description above; the batched and the scalar loop stay
 together because the scalar one is the reference the batched one is tested against, period by
 period.
 """
@@ -223,6 +223,28 @@ def _member_forces(disturbance: Disturbance | Sequence[Disturbance] | None, t: A
     return np.ascontiguousarray(np.column_stack([d.force_at(t) for d in items]))
 
 
+def _group_streams(rng: object, b: int) -> list[np.random.Generator] | None:
+    """The generators of a grouped ``rng`` (a sequence of them), checked; None otherwise."""
+    if rng is None or isinstance(rng, (np.random.Generator, int, np.integer)):
+        return None
+    items = list(rng) if isinstance(rng, Sequence) else None
+    if not items or not all(isinstance(g, np.random.Generator) for g in items) \
+            or b % len(items) != 0:
+        msg = (f'rng must be a Generator, an int, None or a sequence of Generators whose '
+               f'count divides the {b} members, got {rng!r}')
+        raise TunerError(msg)
+    return items
+
+
+def _group_normals(groups: list[np.random.Generator], n: int, b: int) -> Array:
+    """Standard normals ``(n, B, 5)`` of ``n`` samples: group ``g`` from ``groups[g]``."""
+    m = b // len(groups)
+    out = np.empty((n, b, N_STATE))
+    for g, gen in enumerate(groups):
+        out[:, g * m:(g + 1) * m, :] = gen.standard_normal((n, m, N_STATE))
+    return out
+
+
 def _check_delay(command_delay_steps: int) -> int:
     d = command_delay_steps
     if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
@@ -259,7 +281,7 @@ def simulate_closed_loop(
     initial_position: ArrayLike | None = None,
     x0: ArrayLike | None = None,
     sensor: SensorModel | None = None,
-    rng: np.random.Generator | int | None = None,
+    rng: np.random.Generator | int | None | Sequence[np.random.Generator] = None,
     substeps: int | None = None,
     engine: Engine = 'auto',
     record: Literal['minimal', 'full'] = 'full',
@@ -290,8 +312,13 @@ def simulate_closed_loop(
         Full initial state(s) instead (overrides ``initial_position``).
     sensor : SensorModel, optional
         Measurement model applied to the sampled state before the controller sees it.
-    rng : numpy.random.Generator, int or None
-        Noise source of the sensor model.
+    rng : numpy.random.Generator, int, None or sequence of numpy.random.Generator
+        Noise source of the sensor model. A sequence of ``G`` generators (``G`` dividing B)
+        gives each group of ``m = B / G`` consecutive members a stream of its own: the
+        noise of members ``g m .. (g + 1) m - 1`` is drawn from generator ``g``, ``(m, 5)``
+        standard normals per sample in member order (drawn ahead in blocks of samples, the
+        same numbers), so a member's noise depends on its group's generator only, not on the
+        batch it runs in (:mod:`ca_tuner.scoring.noise`: one generator per candidate).
     substeps : int, optional
         RK4 substeps per period (default :func:`~pneu_plant_sim.integrate.choose_substeps`).
     engine : {'auto', 'fast', 'reference'}
@@ -365,8 +392,12 @@ def simulate_closed_loop(
     fd_t = (np.zeros(n_per + 1) if single is None else single.force_at(t)).tolist()
     fd = np.zeros(b)
     gen = None
+    groups = None
     if sensor is not None:
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        groups = _group_streams(rng, b)
+        if groups is None:
+            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(
+                cast(int | None, rng))
     shape = (n_per + 1, b)
     # recordings: the setpoint is known up front; with record='full' one copy of the whole
     # state per period into an (N + 1, B, 5) array, else only the position
@@ -387,9 +418,19 @@ def simulate_closed_loop(
     y_true = x[:, X]
     y_m, p1_m, p2_m = y_true, x[:, P1], x[:, P2]
     fd_now = 0.0
+    # grouped streams: standard normals (n, B, 5) drawn ahead, about 8 MB a block
+    draws = groups is not None and bool(np.any(sensor.std > 0.0))  # type: ignore[union-attr]
+    n_block = max(1, min(n_per + 1, (1 << 20) // (b * N_STATE)))
+    block = np.empty((0, b, N_STATE))
     for k in range(n_per + 1):
-        if gen is not None:
-            xm = sensor.apply(x, gen)  # type: ignore[union-attr]
+        if gen is not None or groups is not None:
+            if not draws:
+                xm = sensor.apply(x, gen)  # type: ignore[union-attr]
+            else:
+                if k % n_block == 0:
+                    block = _group_normals(cast(list[np.random.Generator], groups),
+                                           min(n_block, n_per + 1 - k), b)
+                xm = sensor.apply(x, normals=block[k % n_block])  # type: ignore[union-attr]
             y_m, p1_m, p2_m = xm[:, X], xm[:, P1], xm[:, P2]
             rec_ym[k] = y_m  # type: ignore[index]
         try:

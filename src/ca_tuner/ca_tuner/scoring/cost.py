@@ -43,12 +43,20 @@ penalties. Without the option nothing is linearized and every cost is what it wa
 
 **Noisy episodes** (``make_cost(..., noise=EpisodeNoise(...))``, off by default): every member
 of every call gets its own sensor noise, load step and start position, drawn from the seeded
-stream of :class:`~ca_tuner.scoring.noise.EpisodeNoise` (call ``c`` of the cost draws from
-``SeedSequence(seed, spawn_key=(c,))``, :attr:`BatchCost.noise_calls` counts them), and the
-trajectory is scored on the measured position, as a rig's bag is. So a run is reproducible
-from its seed, while the same gains scored twice differ like two episodes on a rig (spread of
-the default gains in :mod:`ca_tuner.scoring.noise`). :meth:`BatchCost.without_noise` is the
-same cost without it. Without the option no noise is drawn and every cost is what it was.
+streams of :class:`~ca_tuner.scoring.noise.EpisodeNoise` (candidate ``r`` of call ``c`` of the
+cost draws from ``SeedSequence(seed, spawn_key=(c, r))``, :attr:`BatchCost.noise_calls` counts
+the calls), and the trajectory is scored on the measured position, as a rig's bag is. So a
+run is reproducible from its seed, while the same gains scored twice differ like two episodes
+on a rig (spread of the default gains in :mod:`ca_tuner.scoring.noise`).
+:meth:`BatchCost.without_noise` is the same cost without it. Without the option no noise is
+drawn and every cost is what it was.
+
+**A candidate's cost does not depend on its batch**: the closed loop steps every member with
+the same operations whatever the other members (per-member arithmetic, the same plants in every
+batch of whole candidates, the noise drawn per candidate), so a population split into chunks of
+rows, each evaluated with ``evaluate(chunk, noise_call=c, first_row=r0)``, gives the costs and
+metrics of the whole population evaluated at once, bit for bit (tested; this is what the
+distributed evaluation of :mod:`ca_tuner.scoring.distributed` does).
 
 :func:`make_cost` maps decision variables by name to :class:`ControllerConfig` fields
 (:class:`ca_tuner.scoring.variables.VariableMap`, case-insensitive: ``'Kp'`` -> ``kp``;
@@ -61,7 +69,7 @@ invalid config (e.g. centres not increasing) is infeasible: ``2 failure``, as ab
 This module is longer than 400 lines: one concept (the tuning cost, from trajectory metrics
 to the batched cost over a population and a set of plants), most of it docstrings with units.
 
-Length: about 570 lines, 75 of them the definition above; the per-trajectory cost, the aggregation
+Length: about 600 lines, 80 of them the definition above; the per-trajectory cost, the aggregation
 over plants, the margin penalty and the batched cost object are one definition of "the cost" and
 are read together.
 """
@@ -304,8 +312,8 @@ class BatchCost:
     noise : EpisodeNoise or None
         Noisy episodes (None: off; module docstring).
     noise_calls : int
-        Calls that drew noise so far (the index of the next call's stream); set it to
-        resume a noisy run.
+        Noisy calls so far (the index of the next call's streams); set it to resume a noisy
+        run.
     nfev : int
         Candidates evaluated so far.
     sim_wall_s, metrics_wall_s, margins_wall_s : float
@@ -370,12 +378,38 @@ class BatchCost:
             self._stack_cache[n_valid] = stack(self.plants * n_valid)
         return self._stack_cache[n_valid]
 
-    def evaluate(self, x: ArrayLike, *, keep_result: bool = False) -> CostEvaluation:
-        """Evaluate candidates ``x`` (k, n) with every detail (:class:`CostEvaluation`)."""
+    def evaluate(self, x: ArrayLike, *, keep_result: bool = False,
+                 noise_call: int | None = None, first_row: int = 0) -> CostEvaluation:
+        """Evaluate candidates ``x`` (k, n) with every detail (:class:`CostEvaluation`).
+
+        Parameters
+        ----------
+        x : array_like (k, n)
+            The candidates (rows).
+        keep_result : bool
+            Keep the closed-loop run (full record) in the result.
+        noise_call : int, optional
+            With noise: the call whose streams to draw from. Default: :attr:`noise_calls`,
+            which the call then increments; given, the counter is left alone (a chunk of a
+            population, evaluated elsewhere, draws the noise of its rows in that call).
+        first_row : int
+            Row of ``x[0]`` in its population (the noise of row ``i`` is that of row
+            ``first_row + i``); 0 for a whole population.
+        """
         X = np.atleast_2d(np.asarray(x, dtype=float))
         if X.ndim != 2 or X.shape[1] != self.space.n:
             msg = f'x must have shape (k, {self.space.n}), got {np.shape(x)!r}'
             raise TunerError(msg)
+        call = None
+        if self.noise is not None:
+            if noise_call is None:
+                call = self.noise_calls
+            elif isinstance(noise_call, bool) or not isinstance(noise_call, (int, np.integer)) \
+                    or noise_call < 0:
+                msg = f'noise_call={noise_call!r} must be an integer >= 0'
+                raise TunerError(msg)
+            else:
+                call = int(noise_call)
         k, p = X.shape[0], len(self.plants)
         configs: list[ControllerConfig | None] = []
         for row in X:
@@ -391,7 +425,7 @@ class BatchCost:
         if valid:
             # valid: the indices of the configs that are not None
             cfgs = cast(list[ControllerConfig], [configs[i] for i in valid for _ in range(p)])
-            noisy = self._noise_kw(k, valid)
+            noisy = self._noise_kw(k, valid, call, first_row)
             t0 = time.perf_counter()
             result = simulate_closed_loop(cfgs, self._params(len(valid)), self.profile,
                                           self.t_end_s, self.dt_s, engine=self.engine,
@@ -424,26 +458,28 @@ class BatchCost:
             cost = cost + penalty
             self.margins_wall_s += time.perf_counter() - t2
         self.nfev += k
+        if self.noise is not None and noise_call is None:
+            self.noise_calls += 1
         return CostEvaluation(X, cost, member, failed, metrics, configs,
                               result if keep_result else None, margin_penalty=penalty)
 
-    def _noise_kw(self, k: int, valid: list[int]) -> dict[str, Any]:
-        """Keywords of the closed loop for the noise of this call (empty without noise).
+    def _noise_kw(self, k: int, valid: list[int], call: int | None,
+                  first_row: int) -> dict[str, Any]:
+        """Keywords of the closed loop for the noise of call ``call`` (empty without noise).
 
-        The noise is drawn for all ``k * P`` members, so a candidate's draw does not depend on
-        which other candidates are valid; the members of the valid ones are used.
+        Each candidate draws from its own stream (call, ``first_row`` + its row), so its
+        noise does not depend on the other candidates, valid or not, nor on the batch size.
         """
-        if self.noise is None:
+        if self.noise is None or call is None:
             return {}
         p = len(self.plants)
-        x_init = np.tile([pl.x_init for pl in self.plants], k)
-        draw = self.noise.draw(self.noise_calls, x_init, self.t_end_s)
-        self.noise_calls += 1
+        x_init = np.tile([pl.x_init for pl in self.plants], (k, 1))
+        draw = self.noise.draw(call, x_init, self.t_end_s, first_row=first_row)
         members = [i * p + j for i in valid for j in range(p)]
         return {'initial_position': draw.start_m[members],
                 'disturbance': [draw.disturbances[m] for m in members],
                 'sensor': self.noise.sensor if self.noise.sensor.noisy else None,
-                'rng': draw.rng}
+                'rng': [draw.rngs[i] for i in valid]}
 
     def without_noise(self) -> BatchCost:
         """The same cost without noisy episodes (fresh counters); ``self`` if it has none."""

@@ -25,14 +25,18 @@ loop per move (:func:`ca_tuner.scoring.closed_loop.simulate_closed_loop`). Per m
 
 :func:`summarize` gives the worst and the mean of each metric over moves and plants, and
 :class:`MoveTargets` the targets a real axis is held to (:meth:`MoveTargets.check`).
+
+The moves are independent (each with its own seeded sensor noise), so :func:`run_moves` takes a
+``mapper`` to run them elsewhere: ``DaskCluster.map`` of :mod:`ca_tuner.scoring.distributed`
+runs one move on every plant per task on a Dask cluster, with the same metrics, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -55,6 +59,9 @@ STEP_SIZES_M = (0.002, 0.010, 0.050, 0.100, 0.200)
 LOAD_SHARE = 0.15
 
 MoveKind = Literal['step', 'hold', 'track']
+#: ``mapper(fn, items)``: ``fn`` applied to every item, the results in order (``map``, or
+#: ``DaskCluster.map`` of :mod:`ca_tuner.scoring.distributed`)
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], Iterable[Any]]
 
 
 @dataclass(frozen=True)
@@ -178,10 +185,37 @@ class MoveMetrics:
 METRICS = tuple(f.name for f in fields(MoveMetrics) if f.name not in ('move', 'plant', 'kind'))
 
 
+@dataclass(frozen=True)
+class _MoveJob:
+    """One move on every plant (a task of :func:`run_moves`)."""
+
+    config: ControllerConfig
+    names: tuple[str, ...]
+    plants: tuple[PlantParams, ...]
+    move: Move
+    seed: np.random.SeedSequence
+    sensor: SensorModel | None
+    dt_s: float
+    window_s: float
+    band_floor_m: float
+
+
+def _run_move(job: _MoveJob) -> list[MoveMetrics]:
+    """The metrics of one move on every plant (one batched closed loop)."""
+    move = job.move
+    res = simulate_closed_loop(job.config, list(job.plants), move.profile(), move.t_end_s,
+                               job.dt_s, disturbance=move.disturbance(),
+                               initial_position=np.full(len(job.plants), move.start_m),
+                               sensor=job.sensor, rng=np.random.default_rng(job.seed))
+    return [_metrics(move, name, tr, job.window_s, job.band_floor_m)
+            for name, tr in zip(job.names, res.traces(), strict=True)]
+
+
 def run_moves(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]],
               moves: Sequence[Move] | None = None, *, sensor: SensorModel | None = None,
               seed: int = 0, dt_s: float = 1.0e-3, window_s: float = 1.0,
-              band_floor_m: float = 5.0e-5) -> list[MoveMetrics]:
+              band_floor_m: float = 5.0e-5, mapper: Mapper | None = None
+              ) -> list[MoveMetrics]:
     """Run every move on every plant with ``config``; one :class:`MoveMetrics` each.
 
     Parameters
@@ -201,26 +235,25 @@ def run_moves(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]
         Final window [s] of the steady-state error and the hunting.
     band_floor_m : float
         Smallest half-width [m] of the settling band.
+    mapper : callable, optional
+        ``mapper(fn, jobs)`` runs the moves (one job per move, results in order); default
+        ``map`` (here, one after the other); ``DaskCluster(...).map`` runs them on a cluster.
     """
     if not plants:
         msg = 'run_moves needs at least one plant'
         raise TunerError(msg)
-    names = [n for n, _ in plants]
-    plist = [p for _, p in plants]
+    names = tuple(n for n, _ in plants)
+    plist = tuple(p for _, p in plants)
     todo = standard_moves(plist[0]) if moves is None else list(moves)
-    seeds = np.random.SeedSequence(seed).spawn(len(todo))
-    out: list[MoveMetrics] = []
-    for move, ss in zip(todo, seeds, strict=True):
+    for move in todo:
         if move.t_end_s <= window_s:
             msg = f'{move.name}: t_end_s={move.t_end_s!r} must exceed window_s={window_s!r}'
             raise TunerError(msg)
-        res = simulate_closed_loop(config, plist, move.profile(), move.t_end_s, dt_s,
-                                   disturbance=move.disturbance(),
-                                   initial_position=np.full(len(plist), move.start_m),
-                                   sensor=sensor, rng=np.random.default_rng(ss))
-        for name, tr in zip(names, res.traces(), strict=True):
-            out.append(_metrics(move, name, tr, window_s, band_floor_m))
-    return out
+    seeds = np.random.SeedSequence(seed).spawn(len(todo))
+    jobs = [_MoveJob(config, names, plist, move, ss, sensor, dt_s, window_s, band_floor_m)
+            for move, ss in zip(todo, seeds, strict=True)]
+    run = map if mapper is None else mapper
+    return [m for per_move in run(_run_move, jobs) for m in per_move]
 
 
 def _metrics(move: Move, plant: str, tr: Trace, window_s: float, band_floor_m: float

@@ -16,22 +16,26 @@ batched closed loop, i.e. per episode) for :func:`ca_tuner.scoring.cost.make_cos
 * **start jitter**: the start position uniform in ``x_init +- j`` [m] (default 5 mm); the
   setpoint profile is relative to the start, so the step size stays the same.
 
-Randomness: call ``c`` of a cost (its ``noise_calls`` before the call) draws from
-``numpy.random.default_rng(SeedSequence(seed, spawn_key=(c,)))``: first the start offsets,
-then the load forces, then the load times (one per member each), then the sensor noise of the
-closed loop from the same generator. A run is therefore reproducible from its seed and resumes
-exactly once the call count is restored, while the same gains evaluated twice (in two calls,
-or twice in one batch) get different noise, like two episodes on a rig.
+Randomness: candidate ``r`` (its row in the population) of call ``c`` of a cost (its
+``noise_calls`` before the call) draws from
+``numpy.random.default_rng(SeedSequence(seed, spawn_key=(c, r)))``: first the start offsets,
+then the load forces, then the load times (one per member, i.e. per plant, each), then the
+sensor noise of its members in the closed loop from the same generator. A run is therefore
+reproducible from its seed and resumes exactly once the call count is restored, while the same
+gains evaluated twice (in two calls, or twice in one batch) get different noise, like two
+episodes on a rig. A candidate's noise depends on the seed, the call and its row only, not on
+the size of the batch it runs in: a population split into chunks (evaluated on several workers,
+:mod:`ca_tuner.scoring.distributed`) gets the same costs, bit for bit.
 
 Measured spread (checked by ``test/scoring/test_noise.py``): the default IT2 gains (kp 5.5,
 kd 0.04, ka 8) on the nominal plant, 0.1 m step, 3 s run, default ``CostWeights`` and default
 noise: cost std / mean = **3.2 %** over 4000 evaluations (estimates from 50 evaluations: median
-3.2 %, 2.2-3.9 % for 80 % of the seeds). The noise is one-sided: the median episode costs
-+0.09 % more than the noise-free 5.17e-4 m^2 s, the mean +1.6 %, the 1 % and 99 % quantiles
+2.9 %, 1.9-3.9 % for 80 % of 40 seeds). The noise is one-sided: the median episode costs
++0.08 % more than the noise-free 5.17e-4 m^2 s, the mean +1.5 %, the 1 % and 99 % quantiles
 are -0.5 % and +16 %: a load step after the move adds a transient error and its recovery, most
 of all in the last 10 % of the run (the steady-state-error window of the cost, up to +17 %),
 while one that pushes along the move while it is under way speeds it up a little (the lucky
-draws, down to -4 %). Almost all of the spread is the load step: without it the spread is
+draws, down to -3.4 %). Almost all of the spread is the load step: without it the spread is
 0.04 % (the start jitter), and with ``k_pf = 0`` the pressures are not fed back, so the sensor
 changes the cost only through the 1 um steps of the position (4e-7 relative).
 """
@@ -61,7 +65,8 @@ def rig_sensor() -> SensorModel:
 
 @dataclass(frozen=True, eq=False)
 class EpisodeDraw:
-    """The noise of one cost call for ``B`` members (module docstring).
+    """The noise of one cost call for ``k`` candidates of ``P`` members each, ``B = k P``
+    (module docstring); member ``i P + j`` is candidate ``i`` on plant ``j``.
 
     Attributes
     ----------
@@ -69,13 +74,14 @@ class EpisodeDraw:
         Start positions [m] (``x_init`` plus the jitter).
     disturbances : list of Disturbance
         One load step per member (force [N], switch-on time [s]).
-    rng : numpy.random.Generator
-        The call's generator, to be passed on as the sensor noise source.
+    rngs : list of numpy.random.Generator
+        The generator of each candidate (``k``), to be passed on as the sensor noise sources
+        of its members (``simulate_closed_loop(..., rng=rngs)``).
     """
 
     start_m: NDArray[np.float64]
     disturbances: list[Disturbance]
-    rng: np.random.Generator
+    rngs: list[np.random.Generator]
 
 
 @dataclass(frozen=True)
@@ -123,39 +129,58 @@ class EpisodeNoise:
             raise TunerError(msg)
         object.__setattr__(self, 'seed', int(self.seed))
 
-    def stream(self, call: int) -> np.random.Generator:
-        """The generator of cost call ``call`` (0, 1, ...): ``SeedSequence(seed, (call,))``."""
-        if isinstance(call, bool) or not isinstance(call, (int, np.integer)) or call < 0:
-            msg = f'noise call index {call!r} must be an integer >= 0'
-            raise TunerError(msg)
-        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(int(call),)))
+    def stream(self, call: int, row: int = 0) -> np.random.Generator:
+        """The generator of candidate ``row`` (0, 1, ...) of cost call ``call`` (0, 1, ...):
+        ``SeedSequence(seed, spawn_key=(call, row))``."""
+        for name, v in (('call', call), ('row', row)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                msg = f'noise {name} index {v!r} must be an integer >= 0'
+                raise TunerError(msg)
+        return np.random.default_rng(
+            np.random.SeedSequence(self.seed, spawn_key=(int(call), int(row))))
 
-    def draw(self, call: int, x_init: ArrayLike, t_end_s: float) -> EpisodeDraw:
-        """The noise of cost call ``call`` for members starting nominally at ``x_init``.
+    def draw(self, call: int, x_init: ArrayLike, t_end_s: float, *,
+             first_row: int = 0) -> EpisodeDraw:
+        """The noise of cost call ``call`` for ``k`` candidates on ``P`` plants.
 
         Parameters
         ----------
         call : int
             Index of the cost call (the cost's ``noise_calls`` before it).
-        x_init : array_like (B,)
-            Nominal start position of each member [m].
+        x_init : array_like (k, P)
+            Nominal start position [m] of each candidate (row) on each plant (column).
         t_end_s : float
             Run length [s]; a random load time is uniform in ``[0, t_end_s)``.
+        first_row : int
+            Row of ``x_init[0]`` in its population: row ``i`` here draws from
+            :meth:`stream` ``(call, first_row + i)`` (a chunk of a population gets the noise
+            that its rows get in the whole population).
 
         Returns
         -------
         EpisodeDraw
         """
-        x = np.asarray(x_init, dtype=float).reshape(-1)
-        b = x.shape[0]
-        gen = self.stream(call)
-        start = x + self.start_jitter_m * gen.uniform(-1.0, 1.0, b)
-        force = self.load_force_n * gen.uniform(-1.0, 1.0, b)
-        times = gen.uniform(0.0, float(t_end_s), b)
-        if self.load_time == 'start':
-            times = np.zeros(b)
-        dists = [Disturbance(float(ts), float(f)) for ts, f in zip(times, force)]
-        return EpisodeDraw(start_m=start, disturbances=dists, rng=gen)
+        x = np.asarray(x_init, dtype=float)
+        if x.ndim != 2:
+            msg = f'x_init must have shape (candidates, plants), got {x.shape!r}'
+            raise TunerError(msg)
+        if isinstance(first_row, bool) or not isinstance(first_row, (int, np.integer)) \
+                or first_row < 0:
+            msg = f'first_row={first_row!r} must be an integer >= 0'
+            raise TunerError(msg)
+        p = int(x.shape[1])
+        starts, dists, gens = [], [], []
+        for i, row in enumerate(x):
+            gen = self.stream(call, int(first_row) + i)
+            starts.append(row + self.start_jitter_m * gen.uniform(-1.0, 1.0, p))
+            force = self.load_force_n * gen.uniform(-1.0, 1.0, p)
+            times = gen.uniform(0.0, float(t_end_s), p)
+            if self.load_time == 'start':
+                times = np.zeros(p)
+            dists += [Disturbance(float(ts), float(f)) for ts, f in zip(times, force)]
+            gens.append(gen)
+        start = np.concatenate(starts) if starts else np.empty(0)
+        return EpisodeDraw(start_m=start, disturbances=dists, rngs=gens)
 
     def to_dict(self) -> dict[str, object]:
         """The settings as a JSON-safe dict (the sensor's fields nested)."""

@@ -12,8 +12,11 @@ tuned variables the incumbent: it is evaluated first, seeds the method and bound
 candidate to a trust region around it (:mod:`ca_tuner.optim.trust`). At the end it writes
 ``controller.yaml`` (ROS parameters for the ``controller`` node, key ``/**`` so that it applies
 under any namespace), ``tuning.json`` and
-PNG plots (:mod:`ca_tuner.tuning.offline_plots`). The command line is
-:mod:`ca_tuner.cli.tune_offline`.
+PNG plots (:mod:`ca_tuner.tuning.offline_plots`). With ``dask`` (``--dask local|ADDRESS``)
+the populations (and the baselines' batches) are evaluated on a Dask cluster
+(:class:`ca_tuner.scoring.distributed.DaskEvaluator`), with the same results bit for bit; the
+final noise-free evaluation of the best and the start gains stays in this process. The command
+line is :mod:`ca_tuner.cli.tune_offline`.
 
 Default bounds (:data:`DEFAULT_BOUNDS`) are set for our plant's scaling (controller README:
 ``x1 = Kp e``, ``x2 = Kd de`` clipped to the universe [-1, 1], ``u = Ka z``):
@@ -49,7 +52,7 @@ The gains trade off along a ridge (``Ka Kp`` sets the small-signal gain), which 
 straight; a random scan of 2000 candidates on the nominal plant put every good candidate
 inside these boxes, away from the edges except ``Ka`` with pressure feedback.
 
-This module is about 510 lines: the run, its settings (with the warm start's) and outputs;
+This module is about 590 lines: the run, its settings (with the warm start's) and outputs;
 the plots are in :mod:`ca_tuner.tuning.offline_plots`, the warm-start file in
 :mod:`ca_tuner.tuning.warm_start` and the command line in :mod:`ca_tuner.cli.tune_offline`.
 """
@@ -60,7 +63,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +84,7 @@ from ca_tuner.optim.trust import (
 )
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, CostWeights, make_cost
+from ca_tuner.scoring.distributed import DaskEvaluator
 from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.scoring.noise import EpisodeNoise
 from ca_tuner.scoring.presets import read_param_file
@@ -332,7 +336,8 @@ class OfflineSetup:
 
 def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = False,
                 base_params_file: str | None = None, baselines: bool = False,
-                plots: bool = True, progress: bool = True, stop_after: int | None = None) -> int:
+                plots: bool = True, progress: bool = True, stop_after: int | None = None,
+                dask: str | None = None, dask_workers: int | None = None) -> int:
     """The ``tune_offline`` run: generations of the method with a checkpoint each, then the
     outputs.
 
@@ -352,6 +357,13 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         Also run random search and DE; write the PNG plots; show a progress bar on stderr.
     stop_after : int, optional
         Stop after this many generations of this call, keeping the checkpoint.
+    dask : str, optional
+        Evaluate the populations on a Dask cluster (:mod:`ca_tuner.scoring.distributed`):
+        ``'local'`` (a LocalCluster of ``dask_workers`` processes) or a scheduler address;
+        default None: in this process. The results are the same, bit for bit; not part of the
+        settings, so a resumed run may choose again.
+    dask_workers : int, optional
+        Workers of ``dask='local'`` (default: every local core).
 
     Returns
     -------
@@ -359,6 +371,7 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         The exit code (0). Bad settings or an unreadable checkpoint raise :class:`TunerError`.
     """
     t_start = time.perf_counter()
+    _check_dask(dask, dask_workers)
     ckpt_path = out / CHECKPOINT_NAME
     generations: list[dict[str, Any]] = []
     wall_before = 0.0
@@ -408,52 +421,59 @@ def run_offline(out: Path, settings: dict[str, Any] | None, *, resume: bool = Fa
         solver = make_solver(setup.method, setup.space, rng=settings['seed'],
                              x0=setup.x_base[None, :], **setup.solver_kw)
 
+    evaluator = _dask_evaluator(setup.cost, dask, dask_workers)
+    batch: Callable[[NDArray[np.float64]], NDArray[np.float64]] = (
+        setup.cost if evaluator is None else evaluator)
     # --reevaluate: the incumbent re-evaluated with every batch; its archive is checkpointed
-    reeval = IncumbentReevaluation(setup.cost, repeats=setup.reevaluate) \
+    reeval = IncumbentReevaluation(batch, repeats=setup.reevaluate) \
         if setup.reevaluate else None
     if reeval is not None and resume:
         reeval.load_state(ckpt['reevaluation'])
-    fun = setup.cost if reeval is None else reeval
-    max_batches = getattr(solver, 'max_batches', None)  # DE rounds its budget
-    total = settings['iterations'] + 1 if max_batches is None else int(max_batches)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=total, initial=len(generations), file=sys.stderr, unit='gen',
-                   desc=f'{setup.method} {settings["mode"]}', leave=False, mininterval=0.5)
-    t_ca = time.perf_counter()
-    done_here = 0
-    while not solver.done:
-        x = solver.ask()
-        solver.tell(x, fun(x))
-        res = solver.result()
-        generations.append({'nit': res.nit, 'nfev': res.nfev, 'best_cost': res.fun,
-                            'wall_s': wall_before + time.perf_counter() - t_ca})
-        ckpt = {'version': _CHECKPOINT_VERSION, 'settings': settings,
-                'base_params': base_params, 'warm_start_params': warm_params,
-                'generations': generations,
-                'ca_wall_s': wall_before + time.perf_counter() - t_ca,
-                'noise_calls': setup.cost.noise_calls, 'ca': solver.state_dict(),
-                'reevaluation': None if reeval is None else reeval.state_dict()}
-        write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
-        done_here += 1
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(best=f'{res.fun:.4g}')
-        if stop_after is not None and done_here >= stop_after and not solver.done:
+    fun = batch if reeval is None else reeval
+    try:
+        max_batches = getattr(solver, 'max_batches', None)  # DE rounds its budget
+        total = settings['iterations'] + 1 if max_batches is None else int(max_batches)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=total, initial=len(generations), file=sys.stderr, unit='gen',
+                       desc=f'{setup.method} {settings["mode"]}', leave=False, mininterval=0.5)
+        t_ca = time.perf_counter()
+        done_here = 0
+        while not solver.done:
+            x = solver.ask()
+            solver.tell(x, fun(x))
+            res = solver.result()
+            generations.append({'nit': res.nit, 'nfev': res.nfev, 'best_cost': res.fun,
+                                'wall_s': wall_before + time.perf_counter() - t_ca})
+            ckpt = {'version': _CHECKPOINT_VERSION, 'settings': settings,
+                    'base_params': base_params, 'warm_start_params': warm_params,
+                    'generations': generations,
+                    'ca_wall_s': wall_before + time.perf_counter() - t_ca,
+                    'noise_calls': setup.cost.noise_calls, 'ca': solver.state_dict(),
+                    'reevaluation': None if reeval is None else reeval.state_dict()}
+            write_text_atomic(ckpt_path, json.dumps(_clean(ckpt)))
+            done_here += 1
             if bar is not None:
-                bar.close()
-            print(f'tune_offline: stopped after {done_here} generation(s); continue with '
-                  f'--resume --out {out}', file=sys.stderr)
-            return 0
-    if bar is not None:
-        bar.close()
-    ca_wall = wall_before + time.perf_counter() - t_ca
-    result = solver.result() if reeval is None else reeval.result(solver.result())
-    region = solver.region.state_dict() if isinstance(solver, TrustRegionSolver) else None
-    _finish(out, settings, setup, result, generations, ca_wall, t_start,
-            run_baselines=baselines, plots=plots, trust_region=region)
-    return 0
+                bar.update(1)
+                bar.set_postfix(best=f'{res.fun:.4g}')
+            if stop_after is not None and done_here >= stop_after and not solver.done:
+                if bar is not None:
+                    bar.close()
+                print(f'tune_offline: stopped after {done_here} generation(s); continue with '
+                      f'--resume --out {out}', file=sys.stderr)
+                return 0
+        if bar is not None:
+            bar.close()
+        ca_wall = wall_before + time.perf_counter() - t_ca
+        result = solver.result() if reeval is None else reeval.result(solver.result())
+        region = solver.region.state_dict() if isinstance(solver, TrustRegionSolver) else None
+        _finish(out, settings, setup, result, generations, ca_wall, t_start,
+                run_baselines=baselines, plots=plots, trust_region=region, fun=batch)
+        return 0
+    finally:
+        if evaluator is not None:
+            evaluator.close()
 
 
 def _result_dict(res: TuneResult, wall_s: float) -> dict[str, Any]:
@@ -461,22 +481,55 @@ def _result_dict(res: TuneResult, wall_s: float) -> dict[str, Any]:
             'history': list(res.history), 'message': res.message, 'wall_s': wall_s}
 
 
+def _check_dask(dask: str | None, workers: int | None) -> None:
+    """The checks of ``--dask`` and ``--dask-workers`` (before any work)."""
+    if dask is not None and (not isinstance(dask, str) or not dask.strip()):
+        msg = f'--dask {dask!r} must be local or a scheduler address (tcp://host:8786)'
+        raise TunerError(msg)
+    if workers is not None:
+        if dask != 'local':
+            msg = f'--dask-workers {workers!r} needs --dask local'
+            raise TunerError(msg)
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            msg = f'--dask-workers must be at least 1, got {workers!r}'
+            raise TunerError(msg)
+
+
+def _dask_evaluator(cost: BatchCost, dask: str | None,
+                    workers: int | None) -> DaskEvaluator | None:
+    """The evaluator of ``--dask`` (None without it); says where it evaluates on stderr."""
+    if dask is None:
+        return None
+    address = None if dask == 'local' else dask
+    try:
+        evaluator = DaskEvaluator(cost, address, n_workers=workers)
+    except TunerError as err:
+        msg = f'--dask {dask}: {err}'
+        raise TunerError(msg) from err
+    slots = evaluator.cluster.n_slots
+    print(f'tune_offline: evaluating on the Dask cluster at {evaluator.cluster.address} '
+          f'({slots} worker thread{"s" if slots != 1 else ""})', file=sys.stderr)
+    return evaluator
+
+
 def _finish(out: Path, settings: dict[str, Any], setup: OfflineSetup, result: TuneResult,
             generations: list[dict[str, Any]], ca_wall: float, t_start: float, *,
-            run_baselines: bool, plots: bool, trust_region: dict[str, Any] | None = None
+            run_baselines: bool, plots: bool, trust_region: dict[str, Any] | None = None,
+            fun: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
             ) -> None:
     cost = setup.cost
+    search = cost if fun is None else fun
     budget = int(result.nfev)
     baselines: dict[str, Any] = {}
     t_base = time.perf_counter()
     if run_baselines:
         seed = int(settings['seed'])
         t0 = time.perf_counter()
-        rs = random_search(cost, setup.space, budget, rng=seed + 1,
+        rs = random_search(search, setup.space, budget, rng=seed + 1,
                            batch_size=settings['population'])
         baselines['random'] = _result_dict(rs, time.perf_counter() - t0)
         t0 = time.perf_counter()
-        de = de_search(cost, setup.space, budget, rng=seed + 2,
+        de = de_search(search, setup.space, budget, rng=seed + 2,
                        population=settings['population'])
         baselines['de'] = _result_dict(de, time.perf_counter() - t0)
     baselines_wall = time.perf_counter() - t_base

@@ -244,6 +244,33 @@ def test_one_disturbance_per_member_equals_each_member_alone() -> None:
         simulate_closed_loop(cfgs, NOMINAL, prof, 0.1, disturbance=dists[:2])
 
 
+def test_one_sensor_stream_per_group_of_members() -> None:
+    """A list of G generators as rng: group g of B / G members draws its sensor noise from
+    generator g, so a group's run is the one it has alone with that generator (bit for bit);
+    one generator in a list is the single-generator path; a count that does not divide B is
+    refused."""
+    sensor = SensorModel(q_position=1e-6, noise_position=2e-6, noise_pressure=300.0)
+    cfgs = [ControllerConfig(), ControllerConfig(kp=8.0), ControllerConfig(k_pf=0.02)]
+    plants = [p for _, p in corners()[:2]]
+    cfg_b, plant_b = pair_members(cfgs, plants)
+    prof = Profile.step(0.1)
+    seeds = [11, 12, 13]
+    res = simulate_closed_loop(cfg_b, plant_b, prof, 0.3, sensor=sensor,
+                               rng=[np.random.default_rng(s) for s in seeds])
+    for g, (c, s) in enumerate(zip(cfgs, seeds)):
+        alone = simulate_closed_loop([c, c], plants, prof, 0.3, sensor=sensor,
+                                     rng=[np.random.default_rng(s)])
+        single = simulate_closed_loop([c, c], plants, prof, 0.3, sensor=sensor,
+                                      rng=np.random.default_rng(s))
+        np.testing.assert_array_equal(alone.measured_m, single.measured_m)
+        np.testing.assert_array_equal(res.measured_m[:, 2 * g:2 * g + 2], alone.measured_m)
+        np.testing.assert_array_equal(res.command_v[:, 2 * g:2 * g + 2], alone.command_v)
+    assert not np.array_equal(res.measured_m, res.position_m)
+    with pytest.raises(TunerError, match='count divides the 6 members'):
+        simulate_closed_loop(cfg_b, plant_b, prof, 0.1, sensor=sensor,
+                             rng=[np.random.default_rng(1)] * 4)
+
+
 def test_bad_arguments_raise_tuner_error() -> None:
     """Sizes, times, profiles, positions and options are checked."""
     with pytest.raises(TunerError, match='kind'):

@@ -21,7 +21,7 @@ SPACE = offline_space(['Kp', 'Kd', 'Ka'])
 X_DEFAULT = np.array([[ControllerConfig().kp, ControllerConfig().kd, ControllerConfig().ka]])
 #: the spread stated in ca_tuner.scoring.noise and doc/tuning.md: std / mean of the cost of the
 #: default gains with the default noise (3 s run), 3.2 % over 4000 evaluations (estimates from 50
-#: evaluations: 2.2-3.9 % for 80 % of the seeds)
+#: evaluations: 1.9-3.9 % for 80 % of 40 seeds)
 STATED_SPREAD = 0.032
 
 
@@ -65,13 +65,15 @@ def test_zero_noise_gives_the_noise_free_cost_exactly() -> None:
 
 def test_noisy_cost_is_the_closed_loop_of_its_draw() -> None:
     """A noisy call is the closed loop with the draw of EpisodeNoise.draw(call): its start
-    positions, one load step per member and the sensor, scored on the measured position."""
+    positions, one load step per member and the sensor noise of each candidate's own stream,
+    scored on the measured position."""
     noise = EpisodeNoise(seed=11)
     cost = make_cost(SPACE, t_end_s=0.8, noise=noise)
     x = np.array([[5.5, 0.04, 8.0], [5.5, 0.04, 8.0], [9.0, 0.05, 12.0]])
     cost(x[:1])  # call 0
     ev = cost.evaluate(x, keep_result=True)  # call 1
-    draw = noise.draw(1, np.zeros(3), 0.8)
+    draw = noise.draw(1, np.zeros((3, 1)), 0.8)
+    assert len(draw.rngs) == 3
     assert ev.result is not None
     np.testing.assert_array_equal(ev.result.initial_position_m, draw.start_m)
     assert np.all(np.abs(draw.start_m) <= noise.start_jitter_m) and len(set(draw.start_m)) == 3
@@ -81,7 +83,7 @@ def test_noisy_cost_is_the_closed_loop_of_its_draw() -> None:
     cfgs = [ControllerConfig(kp=r[0], kd=r[1], ka=r[2]) for r in x]
     res = simulate_closed_loop(cfgs, PlantParams.nominal(), Profile.step(0.1), 0.8,
                                initial_position=draw.start_m, disturbance=draw.disturbances,
-                               sensor=noise.sensor, rng=draw.rng, record='minimal')
+                               sensor=noise.sensor, rng=draw.rngs, record='minimal')
     assert not np.array_equal(res.measured_m, res.position_m)
     np.testing.assert_array_equal(res.measured_m, ev.result.measured_m)
     run_s = float(res.t_s[-1] - res.t_s[0])
@@ -112,6 +114,28 @@ def test_reproducible_for_a_seed_and_fresh_for_every_evaluation() -> None:
     assert np.array_equal(resumed(x), ca[2])
 
 
+def test_a_candidates_noise_is_its_own_stream() -> None:
+    """Row r of call c draws from stream (c, r): its start offsets, loads and times for its P
+    plants, in that order; a chunk given first_row draws the rows of the whole population, and
+    the streams of two rows or two calls differ."""
+    noise = EpisodeNoise(seed=6)
+    x_init = np.array([[0.0, 0.1, -0.1]] * 4)
+    whole = noise.draw(2, x_init, 1.5)
+    chunk = noise.draw(2, x_init[1:3], 1.5, first_row=1)
+    np.testing.assert_array_equal(chunk.start_m, whole.start_m[3:9])
+    assert chunk.disturbances == whole.disturbances[3:9]
+    gen = noise.stream(2, 1)
+    np.testing.assert_array_equal(chunk.start_m[:3],
+                                  x_init[1] + noise.start_jitter_m * gen.uniform(-1, 1, 3))
+    forces = noise.load_force_n * gen.uniform(-1, 1, 3)
+    times = gen.uniform(0.0, 1.5, 3)
+    assert [(d.step_time, d.force) for d in chunk.disturbances[:3]] == list(zip(times, forces))
+    # the generator handed on continues that stream (the sensor noise of the row's members)
+    assert chunk.rngs[0].standard_normal() == gen.standard_normal()
+    assert noise.stream(2, 0).random() != noise.stream(2, 1).random() != \
+        noise.stream(3, 1).random()
+
+
 def test_spread_of_the_default_gains_is_the_stated_one() -> None:
     """The std / mean of 50 evaluations of the default gains (3 s run, default noise) is in
     a band around the value stated in the docs for each of 4 seeds, and that of the 200 within
@@ -132,7 +156,7 @@ def test_spread_of_the_default_gains_is_the_stated_one() -> None:
 def test_load_at_start_and_sensor_defaults() -> None:
     """load_time='start' switches every load on at t = 0; the default sensor is the rig's."""
     noise = EpisodeNoise(load_time='start', seed=1)
-    draw = noise.draw(0, np.zeros(4), 2.0)
+    draw = noise.draw(0, np.zeros((2, 2)), 2.0)
     assert [d.step_time for d in draw.disturbances] == [0.0] * 4
     assert noise.sensor == rig_sensor() == SensorModel(q_position=1e-6, noise_pressure=300.0)
     d = noise.to_dict()
@@ -157,6 +181,14 @@ def test_bad_noise_arguments() -> None:
         make_cost(SPACE, noise='rig')  # type: ignore[arg-type]
     with pytest.raises(TunerError, match='call index -1'):
         EpisodeNoise().stream(-1)
+    with pytest.raises(TunerError, match='row index -2'):
+        EpisodeNoise().stream(0, -2)
+    with pytest.raises(TunerError, match=r'shape \(candidates, plants\), got \(4,\)'):
+        EpisodeNoise().draw(0, np.zeros(4), 1.0)
+    with pytest.raises(TunerError, match='first_row=-1'):
+        EpisodeNoise().draw(0, np.zeros((1, 1)), 1.0, first_row=-1)
+    with pytest.raises(TunerError, match='noise_call=-3'):
+        make_cost(SPACE, t_end_s=0.1, noise=EpisodeNoise()).evaluate(X_DEFAULT, noise_call=-3)
     # a jitter that leaves the stroke is refused by the closed loop, naming the position
     cost = make_cost(SPACE, t_end_s=0.1, noise=EpisodeNoise(start_jitter_m=1.0, seed=0))
     with pytest.raises(TunerError, match='end stops'):
