@@ -28,7 +28,9 @@ run, the episodes until the best-so-far candidate's **noise-free** cost is withi
   observations).
 
 A run that does not get there within 1020 episodes is '>1020'. Median and worst over the
-seeds, and the hardware time of that many episodes at ``--episode-wall-s`` per episode.
+seeds, and the hardware time of that many episodes at ``--episode-wall-s`` per episode (default
+:data:`EPISODE_WALL_S`, measured by ``bench_episodes_online.py``, which also runs this
+benchmark's online part: the tuner over ROS).
 ``--final`` adds the ``noisy+re`` mode and runs both noisy modes again over the full budget
 without stopping, reporting the noise-free cost of the gains each run ends with (what a tuner
 would deliver); it about triples the wall time, so ``make bench`` runs without it.
@@ -51,6 +53,7 @@ from ca_tuner.optim.reevaluation import IncumbentReevaluation
 from ca_tuner.records import TuneResult
 from ca_tuner.scoring.cost import BatchCost, make_cost
 from ca_tuner.scoring.noise import EpisodeNoise
+from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import offline_space
 from it2flc_controller import ControllerConfig
 
@@ -58,17 +61,21 @@ POPULATION = 20
 ITERATIONS = 50
 BUDGET = POPULATION * (ITERATIONS + 1)
 WITHIN = 0.02
+#: the step [m]
+STEP_M = 0.1
 TARGET_MEDIAN = 150
 TARGET_WORST = 300
 MODES = ('noise-free', 'noisy')
 MODE_RE = 'noisy+re'
 
-#: Wall time of one episode on a real axis [s]. No hardware episode has been timed yet (the
-#: only measured figure is over ROS in lockstep: 38-45 episodes/min for 0.6 s episodes,
-#: src/ca_tuner/README.md, i.e. 0.7-1 s per episode beyond the episode itself), so this is the
-#: tuner's defaults in real time: hold_s 0.2 + episode_s 1.0, the return to the start and the
-#: rest there (settle_timeout_s allows 2 s; about 1.5 s for a 0.1 m move) and that overhead.
-EPISODE_WALL_S = 4.0
+#: Wall time of one episode on a rig-like axis [s], measured (``bench_episodes_online.py``, part
+#: 1): the tuner's default episode (hold_s 0.2 + episode_s 1.0) against plant_sim and the
+#: controller in real time without the reset service, as on a rig (gains set, the return to the
+#: start under the incumbent's gains and the rest there, the step, the bag read back and
+#: scored), the mean over the first 10 episodes of a cold CA run (``summary.json``'s
+#: ``episode_wall_s``): 2.50 s and 2.32 s in two runs on the shared 2-core machine (2.71 s and
+#: 2.61 s with the sim's reset service instead). ``--episode-wall-s`` overrides it.
+EPISODE_WALL_S = 2.4
 
 
 class EpisodeLog:
@@ -154,13 +161,16 @@ class Run:
 
 
 def run_one(method: str, seed: int, mode: str, threshold: float, t_end: float,
-            stop_at_hit: bool) -> Run:
+            stop_at_hit: bool, hold_s: float = 0.0) -> Run:
+    """One run of ``method`` (seed ``seed``, ``mode``) on the 0.1 m step at ``hold_s`` [s] of
+    a ``t_end`` [s] run, stopped at the hit if ``stop_at_hit`` (else the full budget)."""
     space = offline_space(['Kp', 'Kd', 'Ka'])
     base = ControllerConfig()
     x0 = space.clip(np.array([base.kp, base.kd, base.ka]))[None, :]
-    judge = make_cost(space, base, t_end_s=t_end)
+    profile = Profile.step(STEP_M, hold_s)
+    judge = make_cost(space, base, profile=profile, t_end_s=t_end)
     noisy = mode != 'noise-free'
-    cost = make_cost(space, base, t_end_s=t_end,
+    cost = make_cost(space, base, profile=profile, t_end_s=t_end,
                      noise=EpisodeNoise(seed=seed) if noisy else None)
     log = EpisodeLog(cost, judge if noisy else None, threshold,
                      reeval=1 if mode == 'noisy+re' else 0)
@@ -232,9 +242,10 @@ def main() -> None:
     print('noisy: EpisodeNoise() defaults, the best-so-far judged by its noise-free cost'
           + ('; noisy+re: with IncumbentReevaluation(repeats=1), re-evaluations counted'
              if args.final else ''))
-    print(f'hardware time at {hw:g} s per episode (the tuner\'s default hold 0.2 s + episode '
-          f'1.0 s in real time, return and rest at the start, lockstep overhead: an estimate, '
-          f'no hardware measurement)')
+    print(f'hardware time at {hw:g} s per episode' + (
+        ' (measured: the tuner\'s default episode, hold 0.2 s + 1.0 s, against the sim in real '
+        'time without its reset: return and rest at the start, step, bag scored; '
+        'bench_episodes_online.py)' if hw == EPISODE_WALL_S else ' (given)'))
     print()
     print(f'{"method":<8} {"mode":<10} {"median":>7} {"worst":>7} {"reached":>8} '
           f'{"median hw":>10} {"worst hw":>10} {"wall/run":>9}', flush=True)

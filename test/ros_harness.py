@@ -193,25 +193,40 @@ def lockstep_step_episode(spawn: ProcessGroup, out: Path, step_m: float, hold_s:
     after ``--ros-args``), then a reset step episode (``EpisodeRunner.run_reset_step``: hold
     ``hold_s`` [s] at 0, step to ``step_m`` [m], ``run_s`` [s] more), run again while it is
     invalid, up to EPISODE_ATTEMPTS times; returns the last episode's result."""
+    return lockstep_step_episodes(spawn, out, step_m, hold_s, run_s, 1, controller_args)[0]
+
+
+def lockstep_step_episodes(spawn: ProcessGroup, out: Path, step_m: float, hold_s: float,
+                           run_s: float, n: int, controller_args: Sequence[str] = (),
+                           plant_args: Sequence[str] = ()) -> list[Any]:
+    """As :func:`lockstep_step_episode`, ``n`` episodes one after the other on the same axis
+    (plant_sim with ``plant_args`` too), each run again while it is invalid (up to
+    EPISODE_ATTEMPTS times); returns each episode's last result, in order (bags
+    ``out/ep{i}_bag{attempt}``)."""
     import rclpy
 
     from ca_tuner.ros.episode_node import EpisodeRunner
 
     spawn.start('pneu_plant_sim', 'plant_sim', ['--ros-args', '-p', 'clock_mode:=lockstep',
-                                                '-p', 'lockstep_max_rtf:=1.5'], label='plant')
+                                                '-p', 'lockstep_max_rtf:=1.5', *plant_args],
+                label='plant')
     spawn.start('it2flc_controller', 'controller',
                 ['--ros-args', '-p', 'use_sim_time:=true', *controller_args],
                 label='controller')
     rclpy.init()
     runner = EpisodeRunner('', use_sim_time=True)
+    results = []
     try:
         runner.wait_for_axis(30.0)
-        for attempt in range(EPISODE_ATTEMPTS):
-            runner.confirm_setpoint(0.0)
-            res = runner.run_reset_step(0.0, step_m, hold_s, run_s, out / f'bag{attempt}')
-            if res.valid:
-                break
+        for i in range(n):
+            for attempt in range(EPISODE_ATTEMPTS):
+                runner.confirm_setpoint(0.0)
+                name = f'bag{attempt}' if n == 1 else f'ep{i}_bag{attempt}'
+                res = runner.run_reset_step(0.0, step_m, hold_s, run_s, out / name)
+                if res.valid:
+                    break
+            results.append(res)
     finally:
         runner.close()
         rclpy.try_shutdown()
-    return res
+    return results

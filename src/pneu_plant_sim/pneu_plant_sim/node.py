@@ -194,7 +194,8 @@ class PlantSimNode(Node):
             self._publish()  # the reset state, one period later: see SimAxis.reset
         response.success = True
         response.first_stamp = stamp_msg(first_ns)
-        response.message = reports.reset_message(self._axis.config, first_ns)
+        response.message = reports.reset_message(self._axis.config, first_ns,
+                                                 self._axis.episode)
         self.get_logger().info(response.message)
         return response
 

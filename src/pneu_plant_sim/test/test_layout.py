@@ -8,9 +8,9 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / 'pneu_plant_sim'
 #: the layers, lowest first (package README, "Modules")
 ORDER = ['errors', 'flow', 'kernel_constants', 'params', 'model', 'disturbance', 'sensor',
-         'kernels', 'integrate', 'linear', 'driver.delays', 'driver.config', 'driver.watchdog',
-         'driver.commanders', 'driver.axis', 'driver.lockstep', 'driver.latency', 'driver.preset',
-         'driver.reports', 'driver', 'node', 'entry']
+         'kernels', 'integrate', 'linear', 'driver.delays', 'driver.episodes', 'driver.config',
+         'driver.watchdog', 'driver.commanders', 'driver.axis', 'driver.lockstep',
+         'driver.latency', 'driver.preset', 'driver.reports', 'driver', 'node', 'entry']
 ROS_FREE = [m for m in ORDER if m not in ('node', 'entry')]
 
 

@@ -363,8 +363,12 @@ class StepWindowMonitor(EpisodeMonitor):
     :meth:`schedule` computes the instants from ``t_r`` (the reset's answer), :meth:`open`
     opens the window; until then :meth:`keep` returns None and the caller holds the message
     back. The saturation time is not judged here (the runner never did for this kind).
-    With ``commands_required`` (a lockstep sim, where every state is answered by a command)
-    a state in the window whose valve command was not recorded makes the episode invalid.
+    The controller applies the step from the first state stamped at or after ``t_r +
+    hold_s``: in lockstep the state of exactly that stamp, on a real-time sim (whose states
+    are stamped by its wall clock, not on the schedule) the next one; the step must be taken
+    at one of the two. With ``commands_required`` (a lockstep sim, where every state is
+    answered by a command) a state in the window whose valve command was not recorded makes
+    the episode invalid.
     """
 
     def __init__(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
@@ -382,6 +386,8 @@ class StepWindowMonitor(EpisodeMonitor):
         self._bounds = (0, 0)
         #: stamp of the first controller state with the step's setpoint [ns]
         self.taken_ns: int | None = None
+        #: stamp of the first state at or after ``step_ns`` [ns] (where the step is due)
+        self.due_ns: int | None = None
         #: a state at or after the window's end was seen
         self.seen_end = False
 
@@ -408,6 +414,8 @@ class StepWindowMonitor(EpisodeMonitor):
         if inside and topic == 'state':
             reference = self.target_m if stamp_ns >= self.step_ns else self.start_m
             self.check_state(msg, stamp_ns, reference)
+            if stamp_ns >= self.step_ns and (self.due_ns is None or stamp_ns < self.due_ns):
+                self.due_ns = stamp_ns
         elif inside and topic == 'valve_command':
             self.on_command(stamp_ns)
         elif inside and topic == 'controller_state':
@@ -420,14 +428,19 @@ class StepWindowMonitor(EpisodeMonitor):
 
     def final(self, verdict: Verdict) -> Verdict:
         """The verdict of a finished episode: a completed one is invalid after all if a state
-        was uncommanded, the step was taken at another instant than scheduled, states were
-        lost, or (``commands_required``) commands were lost."""
+        was uncommanded, the step was taken neither at the scheduled stamp nor at the first
+        state recorded at or after it, states were lost, or (``commands_required``) commands were
+        lost."""
         message, completed, valid = verdict
         if completed and self.invalid:
             return f'invalid: {self.invalid}', completed, False
-        if completed and self.taken_ns != self.step_ns:
+        # due at the scheduled stamp (lockstep), or at the first state recorded at or after
+        # it (real time; in lockstep also when the scheduled state was lost: a gap, below)
+        due = self.step_ns if self.due_ns is None else self.due_ns
+        if completed and self.taken_ns not in (self.step_ns, due):
+            where = '' if due == self.step_ns else f' (due at its first state, t_ns={due})'
             return (f'invalid: the controller took the step at t_ns={self.taken_ns}, '
-                    f'not at the scheduled {self.step_ns}', completed, False)
+                    f'not at the scheduled {self.step_ns}{where}', completed, False)
         if completed and self.gaps:
             return (f'invalid: {self.gaps} gap(s) in the state sequence (this node lost '
                     'states: pace the sim with lockstep_max_rtf)', completed, False)

@@ -193,3 +193,28 @@ def test_bad_noise_arguments() -> None:
     cost = make_cost(SPACE, t_end_s=0.1, noise=EpisodeNoise(start_jitter_m=1.0, seed=0))
     with pytest.raises(TunerError, match='end stops'):
         cost(_batch(X_DEFAULT, 8))
+
+
+def test_the_sims_noisy_episodes_draw_what_episode_noise_draws() -> None:
+    """plant_sim's noisy-episode mode (pneu_plant_sim.driver.episodes) draws at reset r what
+    EpisodeNoise(seed).draw(r, [[x0]], window) draws for its one member (row 0), value for
+    value (load time 'random' over the window; a window of 0 is 'start'), and the preset is
+    EpisodeNoise's defaults on the tuner's default episode (hold 0.2 s + 1.0 s)."""
+    from pneu_plant_sim.driver.episodes import EpisodeVariation
+    from pneu_plant_sim.driver.preset import load_preset
+
+    for window, load_time in ((1.2, 'random'), (0.0, 'start')):
+        sim = EpisodeVariation(load_force_n=15.0, load_window_s=window, start_jitter_m=5e-3)
+        noise = EpisodeNoise(seed=9, load_time=load_time)  # type: ignore[arg-type]
+        for r in range(5):
+            d = sim.draw(9, r, 0.02)
+            off = noise.draw(r, [[0.02]], window)
+            assert d.start_m == off.start_m[0]
+            assert d.load_force_n == off.disturbances[0].force
+            assert d.load_time_s == off.disturbances[0].step_time
+    cfg = load_preset('noisy_episodes')
+    defaults = EpisodeNoise()
+    assert cfg.sensor == defaults.sensor == rig_sensor()
+    assert cfg.episodes.load_force_n == defaults.load_force_n
+    assert cfg.episodes.start_jitter_m == defaults.start_jitter_m
+    assert cfg.episodes.load_window_s == 1.2 and defaults.load_time == 'random'

@@ -344,3 +344,43 @@ def test_step_profile() -> None:
     r = step_profile(0.02, 0.1, 0.2)
     assert (r(0.0), r(0.199), r(0.2), r(1.0)) == (0.02, 0.02, pytest.approx(0.12),
                                                   pytest.approx(0.12))
+
+
+def test_window_on_a_real_time_clock_takes_the_step_at_the_first_state_after_it() -> None:
+    """States stamped off the schedule (a real-time sim's wall clock): the step is due at the
+    first state at or after the scheduled instant; taken there it is valid, one state later
+    it is not (the message names both instants)."""
+    offset = 400_000  # 0.4 ms: no state carries the scheduled stamp
+    states = [(k, _State(position=0.0 if k < 100 else 0.05, sequence=1000 + k))
+              for k in range(301)]
+
+    def run(taken: int) -> StepWindowMonitor:
+        mon = StepWindowMonitor(0.0, 0.05, 0.1, 0.2)
+        step_ns, _ = mon.schedule(5_000 * MS)
+        mon.open()
+        for k, s in states:
+            t = 5_000 * MS + k * MS + offset
+            mon.keep('state', s, t)
+            mon.keep('controller_state', _Diag(0.0 if k < taken else 0.05), t)
+        return mon
+
+    ok = run(100)
+    assert ok.due_ns == ok.step_ns + offset and ok.taken_ns == ok.due_ns
+    assert ok.final(('completed', True, True)) == ('completed', True, True)
+    late = run(101)
+    message, _, valid = late.final(('completed', True, True))
+    assert not valid and message == (
+        f'invalid: the controller took the step at t_ns={late.step_ns + offset + MS}, not at '
+        f'the scheduled {late.step_ns} (due at its first state, t_ns={late.step_ns + offset})')
+
+
+def test_window_a_lost_scheduled_state_is_a_gap_not_a_late_step() -> None:
+    """Lockstep, the recorder lost the state of the scheduled stamp: the step taken there is on
+    time; the episode is invalid for the gap."""
+    states, diags = _clean_window()
+    del states[100]
+    mon = _window_run(states, diags)
+    assert mon.taken_ns == mon.step_ns and mon.due_ns == mon.step_ns + MS
+    assert mon.final(('completed', True, True)) == (
+        'invalid: 1 gap(s) in the state sequence (this node lost states: pace the sim with '
+        'lockstep_max_rtf)', True, False)

@@ -2,7 +2,8 @@
 (:mod:`.config`), the simulated axis with its command watchdog and its one-commander rule
 (:mod:`.axis`, :mod:`.watchdog`, :mod:`.commanders`), the command and measurement delays
 (:mod:`.delays`), the lockstep clock (:mod:`.lockstep`) and the latency statistics
-(:mod:`.latency`), and what the node logs (:mod:`.reports`). The node
+(:mod:`.latency`), the per-reset draws of the noisy-episode mode (:mod:`.episodes`), and what
+the node logs (:mod:`.reports`). The node
 (:mod:`pneu_plant_sim.node`) only translates messages, parameters and timers into calls of
 these classes; the rules are those of the driver contract in the package README.
 """
@@ -11,6 +12,7 @@ from .axis import Sample, SimAxis
 from .commanders import CommanderGuard
 from .config import CLOCK_MODES, NODE_PARAMS, SENSOR_FIELDS, SimConfig, parameter_table
 from .delays import MAX_DELAY_STEPS, DelayLine
+from .episodes import EpisodeVariation, ResetDraw
 from .latency import LatencyReport, LatencyStats
 from .lockstep import FREE_RUN_BURST, LOCKSTEP_TICK_S, Lockstep, Tick
 from .watchdog import CommandWatchdog
@@ -25,9 +27,11 @@ __all__ = [
     'CommandWatchdog',
     'CommanderGuard',
     'DelayLine',
+    'EpisodeVariation',
     'LatencyReport',
     'LatencyStats',
     'Lockstep',
+    'ResetDraw',
     'Sample',
     'SimAxis',
     'SimConfig',

@@ -2,8 +2,9 @@
 
 A :class:`~pneu_plant_sim.integrate.PlantStepper` with the driver contract around it: the
 command watchdog (:class:`~.watchdog.CommandWatchdog`), the disturbance step, the sensor model,
-the command and measurement delays (:class:`~.delays.DelayLine`), the reset and the status of
-each published state (:class:`Sample`). Sim time ``t_ns`` [ns] counts the periods since the
+the command and measurement delays (:class:`~.delays.DelayLine`), the reset (with the draws of
+the noisy-episode mode, :mod:`.episodes`) and the status of each published state
+(:class:`Sample`). Sim time ``t_ns`` [ns] counts the periods since the
 start (it keeps running forward over a reset).
 
 One period: :meth:`SimAxis.step` decides the command (watchdog, one-commander rule), puts it
@@ -19,11 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..disturbance import Disturbance
 from ..integrate import PlantStepper
 from ..model import N_STATE, X, initial_state
 from .commanders import CommanderGuard
 from .config import SimConfig
 from .delays import DelayLine
+from .episodes import ResetDraw
 from .watchdog import CommandWatchdog
 
 __all__ = ['Sample', 'SimAxis']
@@ -79,6 +82,12 @@ class SimAxis:
         self.uncommanded = False
         #: the last step took commands again after a conflict
         self.resumed = False
+        #: resets since the start (the index of the next reset's episode draw)
+        self.resets = 0
+        #: what the last reset drew (None: no reset yet, or the noisy-episode mode off)
+        self.episode: ResetDraw | None = None
+        #: the episode load of the last reset on the sim clock (None: none)
+        self._episode_load: Disturbance | None = None
 
     def reconfigure(self, config: SimConfig) -> None:
         """Apply a new configuration from the next step, keeping the state and the time (and
@@ -106,9 +115,17 @@ class SimAxis:
         if self.commanders.blocked:
             u = 0.0
         self.applied = self._commands.push(u)
-        fd = float(self.config.disturbance.force_at(self.t_ns * 1e-9))
-        self.stepper.step(self.applied, fd)
+        self.stepper.step(self.applied, self.disturbance_force())
         self.t_ns += self.config.dt_ns
+
+    def disturbance_force(self) -> float:
+        """Disturbance force in force now [N]: the ``disturbance_*`` step plus the episode load
+        of the last reset (noisy-episode mode)."""
+        t_s = self.t_ns * 1e-9
+        fd = float(self.config.disturbance.force_at(t_s))
+        if self._episode_load is not None:
+            fd += float(self._episode_load.force_at(t_s))
+        return fd
 
     def sample(self) -> Sample:
         """The state to publish now: the state measured ``measurement_delay_steps`` periods ago
@@ -121,7 +138,7 @@ class SimAxis:
         self._sequence += 1
         out = Sample(
             state=s,
-            disturbance_force=float(self.config.disturbance.force_at(self.t_ns * 1e-9)),
+            disturbance_force=self.disturbance_force(),
             sequence=self._sequence, watchdog=self.watchdog.tripped,
             refused=self.watchdog.refused,
             end_stop=bool(abs(s[X]) >= self.config.params.x_stop - 1e-12),
@@ -139,19 +156,36 @@ class SimAxis:
         In lockstep the reset state is the state of the next period (``t_ns`` advances one
         period), so that a command still in flight for the old state carries an old stamp.
 
+        Noisy-episode mode (``config.episodes.active``): reset number :attr:`resets` draws
+        (:meth:`.episodes.EpisodeVariation.draw`, seed ``noise_seed``) the reset position
+        and a load step that replaces the last reset's, switched on ``load_time_s`` of sim
+        time after the reset state; the draw is kept in :attr:`episode`.
+
         Returns
         -------
         int
             Stamp [ns] of the first state after the reset (it carries the reset flag).
         """
         cfg = self.config
-        self.stepper.reset(initial_state(cfg.params, float(cfg.initial_position)))
+        variation = cfg.episodes
+        start = float(cfg.initial_position)
+        self.episode = None
+        if variation.active:
+            self.episode = variation.draw(int(cfg.noise_seed), self.resets, start)
+            start = self.episode.start_m
+        self.resets += 1
+        self.stepper.reset(initial_state(cfg.params, start))
         self._commands.clear()
         self._measured.clear()
         self._reset_pending = True
         if cfg.lockstep:
             self.t_ns += cfg.dt_ns
             self.watchdog.reset(self.t_ns)
-            return self.t_ns
-        self.watchdog.reset(now_ns)
-        return now_ns + cfg.dt_ns
+            first_ns = self.t_ns
+        else:
+            self.watchdog.reset(now_ns)
+            first_ns = now_ns + cfg.dt_ns
+        # the reset state is the state at the axis time t_ns (the next step starts from it)
+        self._episode_load = None if self.episode is None else Disturbance(
+            self.t_ns * 1e-9 + self.episode.load_time_s, self.episode.load_force_n)
+        return first_ns

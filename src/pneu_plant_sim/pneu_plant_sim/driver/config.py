@@ -7,7 +7,9 @@ field. :meth:`SimConfig.from_values` checks a full set of values and builds the 
 
 The delays ``measurement_delay_steps`` and ``command_delay_steps`` are whole control periods
 (integers, :mod:`.delays`), the same ``command_delay_steps`` as the offline closed loop of the
-tuner (``ca_tuner.scoring.closed_loop``).
+tuner (``ca_tuner.scoring.closed_loop``). The ``episode_*`` parameters are the noisy-episode
+mode (:mod:`.episodes`, :attr:`SimConfig.episodes`): a start jitter and a load step drawn at
+every ``~/reset``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from ..params import (
 )
 from ..sensor import SensorModel
 from .delays import MAX_DELAY_STEPS
+from .episodes import EpisodeVariation
 
 __all__ = ['CLOCK_MODES', 'NODE_PARAMS', 'SENSOR_FIELDS', 'SimConfig', 'parameter_table']
 
@@ -49,7 +52,17 @@ NODE_PARAMS: dict[str, tuple[Any, tuple[float, float] | None, str]] = {
     'initial_position': (0.0, (-0.25, 0.25), 'initial and reset position from mid-stroke [m]'),
     'disturbance_time_s': (0.0, (0.0, 1e6), 'disturbance step time, sim clock since start [s]'),
     'disturbance_force_n': (0.0, (-1e4, 1e4), 'disturbance force, opposes extension [N]'),
-    'noise_seed': (0, (0, 2**31 - 1), 'seed of the sensor noise'),
+    'noise_seed': (0, (0, 2**31 - 1),
+                   'seed of the sensor noise and (a stream of its own) of the episode draws'),
+    'episode_load_force_n': (0.0, (0.0, 1e4),
+                             'noisy episodes: each ~/reset draws a load step uniform in +-this, '
+                             'added to the disturbance (0: none) [N]'),
+    'episode_load_window_s': (0.0, (0.0, 1e6),
+                              'noisy episodes: the load switches on at a time uniform in [0, '
+                              'this) after the reset state (0: at the reset) [s of sim time]'),
+    'episode_start_jitter_m': (0.0, (0.0, 0.05),
+                               'noisy episodes: each ~/reset goes to a position uniform in '
+                               'initial_position +- this (0: exactly there) [m]'),
     'measurement_delay_steps': (0, (0, MAX_DELAY_STEPS),
                                 'measurement delay: the state published at period k is the one '
                                 'measured at k - N (sensor, converter and bus latency; reset by '
@@ -108,6 +121,9 @@ class SimConfig:
     commander_quiet_s: float
     initial_position: float
     noise_seed: int
+    episode_load_force_n: float
+    episode_load_window_s: float
+    episode_start_jitter_m: float
     measurement_delay_steps: int
     command_delay_steps: int
     reset_service: bool
@@ -123,6 +139,13 @@ class SimConfig:
     def lockstep(self) -> bool:
         """Whether the sim is the clock (``clock_mode == 'lockstep'``)."""
         return self.clock_mode == 'lockstep'
+
+    @property
+    def episodes(self) -> EpisodeVariation:
+        """The per-reset variation of the noisy-episode mode (:mod:`.episodes`; all 0: off)."""
+        return EpisodeVariation(float(self.episode_load_force_n),
+                                float(self.episode_load_window_s),
+                                float(self.episode_start_jitter_m))
 
     @property
     def dt_s(self) -> float:
@@ -162,6 +185,11 @@ class SimConfig:
         if abs(values['initial_position']) > params.x_stop:
             raise PlantError(f"initial_position = {values['initial_position']!r} m lies beyond "
                              f'the end stops +-{params.x_stop} m')
+        reach = abs(values['initial_position']) + values['episode_start_jitter_m']
+        if reach > params.x_stop:
+            raise PlantError(f"episode_start_jitter_m = {values['episode_start_jitter_m']!r} m "
+                             f"around initial_position = {values['initial_position']!r} m "
+                             f'reaches beyond the end stops +-{params.x_stop} m')
         sensor = SensorModel(**{n: float(values[f'noise.{n}']) for n in SENSOR_FIELDS})
         dist = Disturbance(float(values['disturbance_time_s']),
                            float(values['disturbance_force_n']))

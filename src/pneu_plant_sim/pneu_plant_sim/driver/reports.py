@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from .commanders import CommanderGuard
 from .config import SimConfig
+from .episodes import ResetDraw
 
 __all__ = [
     'LOCKSTEP_CLOSED',
@@ -39,9 +40,16 @@ UNKNOWN_NODE = '_NODE_NAME_UNKNOWN'
 
 
 def startup_line(cfg: SimConfig) -> str:
-    """The node's first line: clock mode, rate [Hz], start position [m], watchdog [s]."""
-    return (f'plant_sim: {cfg.clock_mode} at {1 / cfg.dt_s:.0f} Hz, '
+    """The node's first line: clock mode, rate [Hz], start position [m], watchdog [s], and
+    the noisy-episode mode when it is on."""
+    line = (f'plant_sim: {cfg.clock_mode} at {1 / cfg.dt_s:.0f} Hz, '
             f'x0 = {cfg.initial_position} m, watchdog {cfg.watchdog_s} s')
+    ep = cfg.episodes
+    if ep.active:
+        line += (f'; noisy episodes: each reset draws a start within +-{ep.start_jitter_m} m '
+                 f'and a load within +-{ep.load_force_n} N from [0, {ep.load_window_s}) s '
+                 f'(noise_seed {cfg.noise_seed})')
+    return line
 
 
 def refused_line(voltage: float, u_max: float) -> str:
@@ -76,10 +84,13 @@ def lockstep_open_line(reason: str) -> str:
             'until a command answers the current state')
 
 
-def reset_message(cfg: SimConfig, first_ns: int) -> str:
-    """The reset service's answer: the reset state and the stamp [ns] of its first sample."""
-    return (f'reset to x = {cfg.initial_position} m at rest, P1 = P2 = {cfg.params.P0:.0f} Pa, '
-            f'valve closed; first state t_ns={first_ns}')
+def reset_message(cfg: SimConfig, first_ns: int, draw: ResetDraw | None = None) -> str:
+    """The reset service's answer: the reset state, what the noisy-episode mode drew
+    (``draw``, None: off) and the stamp [ns] of its first sample (always last)."""
+    x = cfg.initial_position if draw is None else draw.start_m
+    episode = '' if draw is None else f'; {draw.text(cfg.initial_position)}'
+    return (f'reset to x = {x} m at rest, P1 = P2 = {cfg.params.P0:.0f} Pa, '
+            f'valve closed{episode}; first state t_ns={first_ns}')
 
 
 class ConflictReport:
