@@ -54,6 +54,10 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     # longer than the conflict otherwise lasts here)
     probe.wait_until(lambda: '/controller_b' in spawn.log('plant'), 30.0,
                      "the plant's error naming /controller_b")
+    # and the first controller's warning (its graph view lagged on a loaded machine: the
+    # diagnostics above may be the second controller's, which shares the topic)
+    probe.wait_until(lambda: 'another node publishes valve_command' in spawn.log('controller_a'),
+                     30.0, "the first controller's warning about the second commander")
     second.send_signal(signal.SIGINT)
     assert second.wait(timeout=10.0) == 0
     n = len(states)
@@ -67,7 +71,6 @@ def test_two_controllers_close_the_valve_and_one_gets_it_back(spawn: Any, probe:
     probe.wait_until(lambda: diags[-1].command_publishers == 1, 10.0,
                      'controller_state.command_publishers back to 1')
     assert diags[-1].setpoint_publishers == 1  # this test's node
-    assert 'another node publishes valve_command' in spawn.log('controller_a')
     assert 'only commander on valve_command again' in spawn.log('controller_a')
     log = spawn.log('plant')
     assert 'publishers on /valve_command' in log, log[-2000:]

@@ -102,10 +102,15 @@ def test_paused_controller_makes_the_episode_invalid(spawn, tmp_path, kind) -> N
 
     def pause() -> None:
         # from the episode's start: a reset-step episode starts when the reset is answered,
-        # which took over 0.3 s on a loaded machine (the pause then fell before the episode)
+        # a profile episode once its first setpoint is confirmed; either took over 0.3 s on a
+        # loaded machine (the pause then fell before the episode)
+        def started() -> bool:
+            if kind == 'reset_step':
+                return runner._step is not None and runner._step.window is not None
+            return runner._monitor is not None
+
         deadline = time.monotonic() + 30.0
-        while (kind == 'reset_step' and time.monotonic() < deadline
-               and (runner._step is None or runner._step.window is None)):
+        while not started() and time.monotonic() < deadline:
             time.sleep(0.001)
         time.sleep(0.3)  # well inside the 1.5 s episode (paced at real time at most)
         os.kill(ctrl.pid, signal.SIGSTOP)
