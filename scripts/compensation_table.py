@@ -10,9 +10,13 @@ true position over the last second), hunting (its peak-to-peak there), overshoot
 settling time (last exit from the band of 2 mm); with ``--corners`` also how many of the 64
 corner runs (32 Table 1 corners of the preset x 2 directions) meet all three targets.
 ``--paper-plant`` runs the same on ``PlantParams.nominal()`` without sensor model instead (the
-paper's plant: no friction, no overlap), where the overlap inverse is a relay.
+paper's plant: no friction, no overlap), where the overlap inverse is a relay. ``--ablation``
+prints instead what each part of the compensation contributes on the move benchmark
+(``ca_tuner.scoring.moves``, as ``bench/bench_moves.py``: 30 moves on the preset's 19 plants,
+noise seed ``--seed``): the worst of the four ``MoveTargets()`` metrics for each shipped file
+and for the file with one part removed (:data:`ABLATIONS`).
 
-    python scripts/compensation_table.py [--seed 0] [--corners] [--paper-plant]
+    python scripts/compensation_table.py [--seed 0] [--corners] [--paper-plant] [--ablation]
 
 (run in the built workspace: ``source scripts/env.sh`` first). doc/controller.md, section
 'Friction and overlap compensation', shows its output.
@@ -26,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ca_tuner.scoring.closed_loop import simulate_closed_loop
+from ca_tuner.scoring.moves import MoveTargets, move_plants, run_moves, standard_moves
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import load_params_yaml
 from it2flc_controller import COMPENSATION_FIELDS, CONTROLLER_TYPES, ControllerConfig
@@ -38,6 +43,16 @@ CONFIG_DIR = ROOT / 'src' / 'it2flc_controller' / 'config'
 T_END_S = 3.0
 #: Targets: steady-state error [m], hunting peak-to-peak [m], overshoot [%].
 TARGETS = (1.0e-4, 2.0e-5, 2.0)
+#: --ablation: label -> the fields set to remove one part of the compensation
+ABLATIONS = {
+    'the file': {},
+    '`hold_share = 0` (venting hold law)': {'hold_share': 0.0},
+    '`k_rest = 0` (0 V hold)': {'k_rest': 0.0},
+    '`e_rest = 0` (no rest zone)': {'e_rest': 0.0, 'e_rest_hyst': 0.0, 'u_breakaway': 0.0},
+    '`kd_fine = 0`': {'kd_fine': 0.0},
+    '`u_breakaway = 0`': {'u_breakaway': 0.0},
+    '`k_pf = 0`': {'k_pf': 0.0},
+}
 
 
 def figures(configs: list[ControllerConfig], plants: list, step_m: float, sensor: object,
@@ -65,6 +80,28 @@ def meets(f: np.ndarray) -> np.ndarray:
     return (f[..., 0] <= TARGETS[0]) & (f[..., 1] <= TARGETS[1]) & (f[..., 2] <= TARGETS[2])
 
 
+def ablation(seed: int) -> None:
+    """Print the --ablation table (module docstring)."""
+    sim = load_preset(PRESET)
+    plants = move_plants(sim.params)
+    moves = standard_moves(sim.params)
+    targets = MoveTargets()
+    print(f'move benchmark, realistic_32mm preset, 19 plants, 30 moves, noise seed {seed}; '
+          'worst over moves and plants')
+    print('| type | variant | hunting pp [mm] | ss error [mm] | overshoot [%] | '
+          '100 mm settling [s] | targets met |')
+    print('|---|---|---|---|---|---|---|')
+    for kind in CONTROLLER_TYPES:
+        path = CONFIG_DIR / f'realistic_32mm_{kind}.yaml'
+        tuned = ControllerConfig.from_params(load_params_yaml(path))
+        for label, changes in ABLATIONS.items():
+            checks = targets.check(run_moves(tuned.replace(**changes), plants, moves,
+                                             sensor=sim.sensor, seed=seed))
+            h, ss, over, settle = (c.worst for c in checks)
+            print(f'| {kind} | {label} | {h * 1e3:.3f} | {ss * 1e3:.3f} | {over:.2f} | '
+                  f'{settle:.3f} | {sum(c.met for c in checks)}/4 |', flush=True)
+
+
 def main() -> int:
     """Print the table."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -73,7 +110,12 @@ def main() -> int:
                     help='also count the corner runs that meet the targets')
     ap.add_argument('--paper-plant', action='store_true',
                     help="the paper's plant (no friction, no overlap, no sensor model)")
+    ap.add_argument('--ablation', action='store_true',
+                    help='what each part contributes on the move benchmark (only this)')
     args = ap.parse_args()
+    if args.ablation:
+        ablation(args.seed)
+        return 0
     sim = load_preset(PRESET)
     plant, sensor = sim.params, sim.sensor
     if args.paper_plant:

@@ -3,8 +3,15 @@
 # friction, a 0.05 mm spool overlap, null leakage, unequal flow gains, sensor quantization
 # and noise). SI units; every value is a ControllerConfig field
 # (src/it2flc_controller/README.md, 'Config fields').
-# How the values were chosen and the measured figures: doc/controller.md, section 'Friction
-# and overlap compensation'.
+#
+# How found: scripts/tune_compensation.py --type pid (CMA-ES, same budget and cost for the
+# three types) on the move benchmark's tuning subset (the 63 N load hold, the S-curve, steps of
+# +-2, +-10, +-100 mm from 0 and of 2 and 100 mm towards the near end, on the preset, its mass
+# -+30 % and its 16 corners, with the preset's sensor model), every candidate meeting the
+# margin limits at the nominal plant and the 32 Table 1 corners; the candidate of lowest mean
+# cost that passes the shipped-file checks with four noise seeds, rounded to three digits.
+# Measured figures on the full benchmark (python bench/bench_moves.py): doc/controller.md,
+# section 'Friction and overlap compensation'.
 #
 #   install/it2flc_controller/lib/it2flc_controller/controller --ros-args \
 #     --params-file install/it2flc_controller/share/it2flc_controller/config/realistic_32mm_pid.yaml
@@ -16,19 +23,21 @@ controller:
     controller_type: pid
     # normal law: gains and pressure feedback (margin limits met at the nominal plant and
     # every Table 1 corner)
-    kp: 14.7             # [1/m] (ka = 1: the PD gains in V/m and V s/m)
-    kd: 0.55             # [s/m]
+    kp: 36.7             # [1/m] (ka = 1: the PD gains in V/m and V s/m)
+    kd: 0.943            # [s/m]
     ka: 1.0              # [V]
-    k_pf: 0.0062         # [V/N]
+    k_pf: 0.00733        # [V/N]
     # valve overlap inverse: x_overlap / kv = 5e-5 m / 2.5e-4 m/V
     u_overlap: 0.2       # [V]
-    u_overlap_band: 0.005  # [V] (pressure-feedback noise about 2.9 mV rms)
-    # rest zone: in-position band with hysteresis, hold law venting a loaded piston
-    e_rest: 6.0e-5       # [m]
-    e_rest_hyst: 2.0e-5  # [m] (steady-state error at most e_rest + e_rest_hyst)
-    k_rest: 0.03         # [V/N]
+    u_overlap_band: 0.00172 # [V] (pressure-feedback noise about 3.4 mV rms)
+    # rest zone: in-position band with hysteresis; the hold law keeps hold_share of the force
+    # at entry (the load the piston carries) and vents the rest
+    e_rest: 6.92e-05     # [m]
+    e_rest_hyst: 2.3e-05 # [m] (steady-state error at most e_rest + e_rest_hyst)
+    k_rest: 0.126        # [V/N]
+    hold_share: 0.535    # [-]
     # fine zone: extra damping that catches a breakaway before it becomes a slip
-    e_fine: 0.001        # [m]
-    kd_fine: 10.0        # [V s/m]
+    e_fine: 0.00143      # [m]
+    kd_fine: 11.5        # [V s/m]
     # breakaway feed-forward (reaches the breakaway force against the null leakage)
-    u_breakaway: 0.02    # [V]
+    u_breakaway: 0.0157  # [V]

@@ -51,7 +51,7 @@ from pneu_plant_sim.params import V_TABLE_MIN, PlantParams, corners
 from pneu_plant_sim.sensor import SensorModel
 
 __all__ = ['Move', 'MoveMetrics', 'MoveTargets', 'TargetResult', 'move_plants', 'run_moves',
-           'standard_moves', 'summarize']
+           'run_moves_batch', 'standard_moves', 'summarize']
 
 #: step sizes of the benchmark [m]
 STEP_SIZES_M = (0.002, 0.010, 0.050, 0.100, 0.200)
@@ -187,9 +187,9 @@ METRICS = tuple(f.name for f in fields(MoveMetrics) if f.name not in ('move', 'p
 
 @dataclass(frozen=True)
 class _MoveJob:
-    """One move on every plant (a task of :func:`run_moves`)."""
+    """One move of every config on every plant (a task of :func:`run_moves_batch`)."""
 
-    config: ControllerConfig
+    configs: tuple[ControllerConfig, ...]
     names: tuple[str, ...]
     plants: tuple[PlantParams, ...]
     move: Move
@@ -200,15 +200,20 @@ class _MoveJob:
     band_floor_m: float
 
 
-def _run_move(job: _MoveJob) -> list[MoveMetrics]:
-    """The metrics of one move on every plant (one batched closed loop)."""
+def _run_move(job: _MoveJob) -> list[list[MoveMetrics]]:
+    """The metrics of one move, per config on every plant (one batched closed loop)."""
     move = job.move
-    res = simulate_closed_loop(job.config, list(job.plants), move.profile(), move.t_end_s,
+    members = [c for c in job.configs for _ in job.plants]
+    member_plants = [p for _ in job.configs for p in job.plants]
+    res = simulate_closed_loop(members, member_plants, move.profile(), move.t_end_s,
                                job.dt_s, disturbance=move.disturbance(),
-                               initial_position=np.full(len(job.plants), move.start_m),
+                               initial_position=np.full(len(members), move.start_m),
                                sensor=job.sensor, rng=np.random.default_rng(job.seed))
-    return [_metrics(move, name, tr, job.window_s, job.band_floor_m)
-            for name, tr in zip(job.names, res.traces(), strict=True)]
+    out: list[list[MoveMetrics]] = [[] for _ in job.configs]
+    for k, tr in enumerate(res.traces()):
+        i, j = divmod(k, len(job.plants))
+        out[i].append(_metrics(move, job.names[j], tr, job.window_s, job.band_floor_m))
+    return out
 
 
 def run_moves(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]],
@@ -239,8 +244,30 @@ def run_moves(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]
         ``mapper(fn, jobs)`` runs the moves (one job per move, results in order); default
         ``map`` (here, one after the other); ``DaskCluster(...).map`` runs them on a cluster.
     """
+    return run_moves_batch([config], plants, moves, sensor=sensor, seed=seed, dt_s=dt_s,
+                           window_s=window_s, band_floor_m=band_floor_m, mapper=mapper)[0]
+
+
+def run_moves_batch(configs: Sequence[ControllerConfig],
+                    plants: Sequence[tuple[str, PlantParams]],
+                    moves: Sequence[Move] | None = None, *, sensor: SensorModel | None = None,
+                    seed: int = 0, dt_s: float = 1.0e-3, window_s: float = 1.0,
+                    band_floor_m: float = 5.0e-5, mapper: Mapper | None = None
+                    ) -> list[list[MoveMetrics]]:
+    """:func:`run_moves` of several configs at once: per move one batched closed loop of every
+    config on every plant (member ``i * P + j`` = config ``i`` on plant ``j``).
+
+    Returns one list per config, in the order of :func:`run_moves`. Without a sensor model
+    each list equals :func:`run_moves` of that config alone; with one, the noise of a move is
+    drawn for the whole batch from the same seed, so a config's realization depends on its
+    place in the batch (one config alone: exactly :func:`run_moves`). Arguments as there.
+    """
     if not plants:
         msg = 'run_moves needs at least one plant'
+        raise TunerError(msg)
+    cfgs = tuple(configs)
+    if not cfgs:
+        msg = 'run_moves_batch needs at least one config'
         raise TunerError(msg)
     names = tuple(n for n, _ in plants)
     plist = tuple(p for _, p in plants)
@@ -250,10 +277,14 @@ def run_moves(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]
             msg = f'{move.name}: t_end_s={move.t_end_s!r} must exceed window_s={window_s!r}'
             raise TunerError(msg)
     seeds = np.random.SeedSequence(seed).spawn(len(todo))
-    jobs = [_MoveJob(config, names, plist, move, ss, sensor, dt_s, window_s, band_floor_m)
+    jobs = [_MoveJob(cfgs, names, plist, move, ss, sensor, dt_s, window_s, band_floor_m)
             for move, ss in zip(todo, seeds, strict=True)]
     run = map if mapper is None else mapper
-    return [m for per_move in run(_run_move, jobs) for m in per_move]
+    out: list[list[MoveMetrics]] = [[] for _ in cfgs]
+    for per_move in run(_run_move, jobs):
+        for i, per_config in enumerate(per_move):
+            out[i].extend(per_config)
+    return out
 
 
 def _metrics(move: Move, plant: str, tr: Trace, window_s: float, band_floor_m: float

@@ -15,6 +15,7 @@ from ca_tuner.scoring.moves import (
     MoveTargets,
     move_plants,
     run_moves,
+    run_moves_batch,
     standard_moves,
     summarize,
 )
@@ -120,3 +121,21 @@ def test_bad_arguments_are_refused() -> None:
     short = Move('short', 'step', 0.0, 0.01, 0.5)
     with pytest.raises(TunerError, match='must exceed window_s'):
         run_moves(PID, [('n', NOM)], [short])
+
+
+def test_run_moves_batch_is_run_moves_per_config() -> None:
+    """Several configs in one batch: without a sensor model each config's metrics equal
+    run_moves of it alone; one config alone equals run_moves also with the sensor model."""
+    moves = [m for m in standard_moves(NOM) if m.kind == 'hold'
+             or (m.kind == 'step' and m.start_m == 0.0 and m.size_m == pytest.approx(0.01))]
+    plants = move_plants(NOM)[:2]
+    configs = [PID, PID.replace(kp=12.0), ControllerConfig(controller_type='t1')]
+    batch = run_moves_batch(configs, plants, moves)
+    assert len(batch) == 3
+    for config, metrics in zip(configs, batch, strict=True):
+        assert metrics == run_moves(config, plants, moves)
+    cfg = load_preset('realistic_32mm')
+    (alone,) = run_moves_batch([PID], [('preset', cfg.params)], moves[:1], sensor=cfg.sensor)
+    assert alone == run_moves(PID, [('preset', cfg.params)], moves[:1], sensor=cfg.sensor)
+    with pytest.raises(TunerError, match='at least one config'):
+        run_moves_batch([], plants, moves)

@@ -70,6 +70,7 @@ class _MemberColumns(NamedTuple):
     e_rest: np.ndarray
     e_rest_hyst: np.ndarray
     k_rest: np.ndarray
+    hold_share: np.ndarray
     e_fine: np.ndarray
     kd_fine: np.ndarray
     u_breakaway: np.ndarray
@@ -77,7 +78,8 @@ class _MemberColumns(NamedTuple):
 
 _FLAG_COLUMNS = ('is_pid', 'has_integral', 'back_calculation', 'derivative_on_measurement')
 #: Filter and integrator states of the reference engine, zeroed by a reset.
-_FILTER_STATES = ('_y_prev', '_r_prev', '_error_rate', '_force_prev', '_force_hp', '_integral')
+_FILTER_STATES = ('_y_prev', '_r_prev', '_error_rate', '_force_prev', '_force_hp', '_integral',
+                  '_force_entry')
 
 
 class BatchOutput(NamedTuple):
@@ -233,6 +235,7 @@ class BatchController:
             self._force_prev = np.zeros(b)
             self._force_hp = np.zeros(b)
             self._integral = np.zeros(b)
+            self._force_entry = np.zeros(b)  # A (p1 - p2) at the last rest-zone entry [N]
             self._rest = np.zeros(b, dtype=bool)
             self._last = BatchOutput(*(np.zeros(b) if name != 'saturated' else np.zeros(b, bool)
                                        for name in BatchOutput._fields))
@@ -344,8 +347,10 @@ class BatchController:
             ae = np.abs(e)
             rest = (col.e_rest > 0.0) & np.where(self._rest, ae <= col.e_rest + col.e_rest_hyst,
                                                  ae < col.e_rest)
+            force_entry = np.where(rest & ~self._rest, force, self._force_entry)  # at entry
         else:
             rest = np.zeros(b, dtype=bool)
+            force_entry = self._force_entry
         if self._any_integral:
             w_new = w + dt * col.ka * col.ki * e
             gain = np.minimum(col.kt * dt, 1.0)
@@ -371,7 +376,7 @@ class BatchController:
             core = core_fuzzy
         pressure_term = col.k_pf * force_hp
         u = core - pressure_term
-        u = self._compensate(u, e, de, force, rest)
+        u = self._compensate(u, e, de, force, rest, force_entry)
         command = np.clip(u, col.u_min, col.u_max)
         new = BatchOutput(command, u, command != u, e, de, z_l, z_r, pressure_term)
         if hold.any():
@@ -384,6 +389,7 @@ class BatchController:
             self._force_prev = np.where(keep, force, self._force_prev)
             self._force_hp = np.where(keep, force_hp, self._force_hp)
             self._integral = np.where(keep, w, self._integral)
+            self._force_entry = np.where(keep, force_entry, self._force_entry)
             self._rest = np.where(keep, rest, self._rest)
         else:
             self._t_prev = t.copy()
@@ -393,12 +399,13 @@ class BatchController:
             self._force_prev = force
             self._force_hp = force_hp
             self._integral = np.asarray(w, dtype=float).copy()
+            self._force_entry = np.asarray(force_entry, dtype=float).copy()
             self._rest = rest
         self._last = new
         return new
 
     def _compensate(self, u: np.ndarray, e: np.ndarray, de: np.ndarray, force: np.ndarray,
-                    rest: np.ndarray) -> np.ndarray:
+                    rest: np.ndarray, force_entry: np.ndarray) -> np.ndarray:
         """Friction and overlap compensation of the normal law ``u`` [V] (module docstring of
         :mod:`.controller`), the same operations as the scalar controller, member by member."""
         col = self._columns
@@ -408,7 +415,7 @@ class BatchController:
         if self._any_breakaway:
             u = np.where(col.u_breakaway > 0.0, u + col.u_breakaway * np.sign(e), u)
         if self._any_rest:
-            u = np.where(rest, -(col.k_rest * force), u)
+            u = np.where(rest, -(col.k_rest * (force - col.hold_share * force_entry)), u)
         if self._any_overlap:
             band = col.u_overlap_band
             ramp = np.clip(u / np.where(band > 0.0, band, 1.0), -1.0, 1.0)

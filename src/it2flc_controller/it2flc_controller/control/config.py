@@ -152,8 +152,11 @@ PARAM_RANGES: dict[str, ParamRange] = {
     'e_rest_hyst': ParamRange(0.0, 0.1, 'm',
                               'rest zone hysteresis: left at |e| > e_rest + e_rest_hyst'),
     'k_rest': ParamRange(0.0, 1.0, 'V/N',
-                         'rest zone hold law u = -k_rest A (p1 - p2), without the overlap '
-                         'inverse (vents a loaded piston), 0 = closed valve'),
+                         'rest zone hold law u = -k_rest (A (p1 - p2) - hold_share F_entry), '
+                         'without the overlap inverse, 0 = closed valve'),
+    'hold_share': ParamRange(0.0, 1.0, '-',
+                             'share of the force F_entry = A (p1 - p2) at rest-zone entry that '
+                             'the hold law keeps (1 = holds the load), 0 = vents to zero force'),
     'e_fine': ParamRange(0.0, 1.0, 'm',
                          'fine zone |e| < e_fine outside the rest zone, where kd_fine acts'),
     'kd_fine': ParamRange(0.0, 1.0e3, 'V s/m',
@@ -165,7 +168,7 @@ PARAM_RANGES: dict[str, ParamRange] = {
 
 #: The compensation fields (all 0 by default: off); see :class:`ControllerConfig`.
 COMPENSATION_FIELDS = ('u_overlap', 'u_overlap_band', 'e_rest', 'e_rest_hyst', 'k_rest',
-                       'e_fine', 'kd_fine', 'u_breakaway')
+                       'hold_share', 'e_fine', 'kd_fine', 'u_breakaway')
 
 #: Allowed values of the string fields.
 CHOICES: dict[str, tuple[str, ...]] = {
@@ -252,10 +255,19 @@ class ControllerConfig:
         Hysteresis of the rest zone [m]: it is left when ``|e| > e_rest + e_rest_hyst``, so a
         piston held anywhere in the band by stiction stays held.
     k_rest : float
-        Hold law of the rest zone [V/N]: ``u = -k_rest A (p1 - p2)``, sent without the overlap
-        inverse, vents a loaded piston (it enters the band moving, or the seals hold a large
-        force) until ``|k_rest A (p1 - p2)|`` is inside the valve's overlap, and then leaves
-        the valve closed whatever the pressure noise; 0 is the closed valve (0 V).
+        Hold law of the rest zone [V/N]: ``u = -k_rest (F - hold_share F_entry)`` with the
+        piston force ``F = A (p1 - p2)`` and ``F_entry`` its value at the step that entered
+        the zone, sent without the overlap inverse: it drives the force towards its reference
+        until ``|u|`` is inside the valve's overlap, and then leaves the valve closed whatever
+        the pressure noise; 0 is the closed valve (0 V). With ``hold_share = 0`` (the
+        default) the reference is 0 N: the law vents the chambers (a piston that enters the
+        band moving loses its driving force; so does a piston that carries a load).
+    hold_share : float
+        Share [-] of the rest-zone entry force that the hold law keeps, in [0, 1]: 1 holds
+        the force the piston had when it came to the target (the load it carries, plus the
+        friction and braking force of the approach, which the seals take at rest) against the
+        valve's null leakage and the noise; 0 vents it (the law above). Acts only with
+        ``k_rest > 0``.
     e_fine : float
         Fine zone [m]: ``|e| < e_fine`` outside the rest zone, where ``kd_fine`` acts.
     kd_fine : float
@@ -302,6 +314,7 @@ class ControllerConfig:
     e_rest: float = 0.0
     e_rest_hyst: float = 0.0
     k_rest: float = 0.0
+    hold_share: float = 0.0
     e_fine: float = 0.0
     kd_fine: float = 0.0
     u_breakaway: float = 0.0

@@ -27,7 +27,8 @@ exactly)::
 
     rest_k = |e| <= e_rest + e_rest_hyst   if rest_{k-1}     rest zone with hysteresis
              |e| <  e_rest                 otherwise         (never with e_rest = 0)
-    rest:      u_c = -k_rest F                               hold law (0 V for k_rest = 0)
+    entry_k = F_k if rest_k and not rest_{k-1}, else entry_{k-1}   force at zone entry [N]
+    rest:      u_c = -k_rest (F - hold_share entry)          hold law (0 V for k_rest = 0)
     otherwise: u = u + kd_fine de   if |e| < e_fine          fine-zone damping
                u = u + u_breakaway sign(e)                   breakaway feed-forward
                u_c = u + u_overlap s(u),                     overlap inverse
@@ -35,8 +36,11 @@ exactly)::
                (s = sign(u) for u_overlap_band = 0; u_c = u for u_overlap = 0)
 
 The hold law is sent without the overlap inverse: it acts through the valve's own overlap,
-so it vents a loaded piston (``|k_rest F|`` beyond the dead band) and leaves the valve closed
-once the force is small, however noisy the pressures.
+so it drives the force towards ``hold_share entry`` only while ``|k_rest (F - hold_share
+entry)|`` is beyond the dead band and leaves the valve closed once it is close, however noisy
+the pressures. ``hold_share = 0`` vents the chambers (reference 0 N); ``hold_share = 1`` holds
+the force with which the piston reached the target, i.e. the load it carries, against the
+valve's null leakage (doc/controller.md, 'The hold law under a load').
 
 In the rest zone the integral is frozen (neither the error nor the back-calculation moves
 it); the filters keep running, so the normal law resumes without a kick. The outputs
@@ -156,6 +160,7 @@ class ControllerConstants(NamedTuple):
     e_rest: float
     e_rest_hyst: float
     k_rest: float
+    hold_share: float
     e_fine: float
     kd_fine: float
     u_breakaway: float
@@ -178,8 +183,8 @@ def controller_constants(config: ControllerConfig) -> ControllerConstants:
         u_min=config.u_min, u_max=config.u_max,
         k_pf=config.k_pf, tau_w=config.tau_w, piston_area_m2=config.piston_area_m2,
         u_overlap=config.u_overlap, u_overlap_band=config.u_overlap_band, e_rest=config.e_rest,
-        e_rest_hyst=config.e_rest_hyst, k_rest=config.k_rest, e_fine=config.e_fine,
-        kd_fine=config.kd_fine, u_breakaway=config.u_breakaway)
+        e_rest_hyst=config.e_rest_hyst, k_rest=config.k_rest, hold_share=config.hold_share,
+        e_fine=config.e_fine, kd_fine=config.kd_fine, u_breakaway=config.u_breakaway)
 
 
 _NAN = math.nan
@@ -237,6 +242,7 @@ class Controller:
         self._force_hp = 0.0  # washout output F_hp [N]
         self._integral = 0.0  # integral term w [V]
         self._rest = False  # in the rest zone (e_rest) at the last step
+        self._force_entry = 0.0  # A (p1 - p2) at the last rest-zone entry [N]
         self._last: StepOutput | None = None
 
     def set_config(self, config: ControllerConfig) -> None:
@@ -286,8 +292,11 @@ class Controller:
         force = c.piston_area_m2 * (p1 - p2)
         w = self._integral
         rest = False  # rest zone with hysteresis (off for e_rest = 0)
+        force_entry = self._force_entry
         if c.e_rest > 0.0:
             rest = abs(e) <= c.e_rest + c.e_rest_hyst if self._rest else abs(e) < c.e_rest
+            if rest and not self._rest:  # entering the zone: the force the hold law refers to
+                force_entry = force
         if t_prev is None:
             de = 0.0
             force_hp = 0.0
@@ -329,7 +338,7 @@ class Controller:
         pressure_term = c.k_pf * force_hp
         u = core - pressure_term
         if rest:
-            u = -(c.k_rest * force)
+            u = -(c.k_rest * (force - c.hold_share * force_entry))
         else:
             if c.kd_fine > 0.0 and abs(e) < c.e_fine:
                 u = u + c.kd_fine * de
@@ -356,5 +365,6 @@ class Controller:
         self._force_hp = force_hp
         self._integral = w
         self._rest = rest
+        self._force_entry = force_entry
         self._last = out
         return out

@@ -21,17 +21,17 @@ Array layouts (all float64 C-contiguous unless noted; ``B`` members; row indices
 ``IN_*``, ``MEMBER_*``, ``STATE_*`` and ``OUT_*`` constants below):
 
 * ``inp`` (5, B): rows ``t_s`` [s], ``r`` [m], ``y`` [m], ``p1`` [Pa], ``p2`` [Pa];
-* ``members`` (24, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
+* ``members`` (25, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
   u_max, k_pf, tau_w, piston_area_m2, is_pid, back_calculation, derivative_on_measurement``
   (these three 0/1), then the compensation ``u_overlap, u_overlap_band, e_rest, e_rest_hyst,
-  k_rest, e_fine, kd_fine, u_breakaway``;
+  k_rest, e_fine, kd_fine, u_breakaway, hold_share``;
 * ``level_tables`` (B, 28): row ``b`` is member ``b``'s
   :func:`~it2flc_controller.fuzzy.compiled.level_table`;
 * ``order_lower``, ``order_upper`` (B, 5) intp: level index of each sorted position;
-* ``state`` (17, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
-  has_prev, rest`` and the last output ``command, cmd_unsat, saturated, error, error_rate,
-  z_lower, z_upper, pressure_term`` (``has_prev = 0`` after a reset: no ``dt`` yet; ``rest``
-  1 in the rest zone);
+* ``state`` (18, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
+  has_prev, rest, force_entry`` and the last output ``command, cmd_unsat, saturated, error,
+  error_rate, z_lower, z_upper, pressure_term`` (``has_prev = 0`` after a reset: no ``dt``
+  yet; ``rest`` 1 in the rest zone; ``force_entry`` the force at the last rest-zone entry);
 * ``out`` (7, B) and ``out_saturated`` (B,) bool: the step's output, rows as the last output
   in ``state`` without ``saturated``.
 
@@ -65,16 +65,16 @@ N_IN = 5
  MEMBER_PISTON_AREA, MEMBER_IS_PID, MEMBER_BACK_CALCULATION,
  MEMBER_DERIVATIVE_ON_MEASUREMENT, MEMBER_U_OVERLAP, MEMBER_U_OVERLAP_BAND, MEMBER_E_REST,
  MEMBER_E_REST_HYST, MEMBER_K_REST, MEMBER_E_FINE, MEMBER_KD_FINE,
- MEMBER_U_BREAKAWAY) = range(24)
-N_MEMBER = 24
+ MEMBER_U_BREAKAWAY, MEMBER_HOLD_SHARE) = range(25)
+N_MEMBER = 25
 # rows of ``state``: filter and integrator states, then the last output
 (STATE_T_PREV, STATE_Y_PREV, STATE_R_PREV, STATE_ERROR_RATE, STATE_FORCE, STATE_FORCE_HP,
- STATE_INTEGRAL, STATE_HAS_PREV, STATE_REST) = range(9)
-STATE_LAST = 9  # first row of the last output; rows below it are reset
+ STATE_INTEGRAL, STATE_HAS_PREV, STATE_REST, STATE_FORCE_ENTRY) = range(10)
+STATE_LAST = 10  # first row of the last output; rows below it are reset
 (STATE_LAST_COMMAND, STATE_LAST_CMD_UNSAT, STATE_LAST_SATURATED, STATE_LAST_ERROR,
  STATE_LAST_ERROR_RATE, STATE_LAST_Z_LOWER, STATE_LAST_Z_UPPER,
  STATE_LAST_PRESSURE_TERM) = range(STATE_LAST, STATE_LAST + 8)
-N_STATE = 17
+N_STATE = 18
 # rows of ``out``
 (OUT_COMMAND, OUT_CMD_UNSAT, OUT_ERROR, OUT_ERROR_RATE, OUT_Z_LOWER, OUT_Z_UPPER,
  OUT_PRESSURE_TERM) = range(7)
@@ -117,7 +117,7 @@ def pack_constants(configs: Sequence[ControllerConfig]) -> FastConstants:
           k.u_max, k.k_pf, k.tau_w, k.piston_area_m2, float(k.is_pid),
           float(k.back_calculation), float(k.derivative_on_measurement), k.u_overlap,
           k.u_overlap_band, k.e_rest, k.e_rest_hyst, k.k_rest, k.e_fine, k.kd_fine,
-          k.u_breakaway] for k in constants],
+          k.u_breakaway, k.hold_share] for k in constants],
         dtype=np.float64).T)
     level_tables = np.array([k.level_tables[0] for k in constants], dtype=np.float64)
     order_lower = np.array([k.fls.order_lower for k in constants], dtype=np.intp)
@@ -190,11 +190,14 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         w = state[STATE_INTEGRAL, b] if has_integral else 0.0
         e_rest = members[MEMBER_E_REST, b]
         rest = False  # rest zone with hysteresis (off for e_rest = 0)
+        force_entry = state[STATE_FORCE_ENTRY, b]
         if e_rest > 0.0:
             if state[STATE_REST, b] != 0.0:
                 rest = abs(e) <= e_rest + members[MEMBER_E_REST_HYST, b]
             else:
                 rest = abs(e) < e_rest
+                if rest:  # entering the zone: the force the hold law refers to
+                    force_entry = force
         if first:
             de = 0.0
             force_hp = 0.0
@@ -229,7 +232,8 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         pressure_term = members[MEMBER_K_PF, b] * force_hp
         u = core - pressure_term
         if rest:
-            u = -(members[MEMBER_K_REST, b] * force)
+            u = -(members[MEMBER_K_REST, b] * (force - members[MEMBER_HOLD_SHARE, b]
+                                               * force_entry))
         else:
             kd_fine = members[MEMBER_KD_FINE, b]
             if kd_fine > 0.0 and abs(e) < members[MEMBER_E_FINE, b]:
@@ -267,6 +271,7 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         state[STATE_INTEGRAL, b] = w
         state[STATE_HAS_PREV, b] = 1.0
         state[STATE_REST, b] = 1.0 if rest else 0.0
+        state[STATE_FORCE_ENTRY, b] = force_entry
         state[STATE_LAST_COMMAND, b] = command
         state[STATE_LAST_CMD_UNSAT, b] = u
         state[STATE_LAST_SATURATED, b] = 1.0 if saturated else 0.0

@@ -243,3 +243,87 @@ def test_compensation_reset_mask_clears_the_rest_flag():
         assert b.at_rest.tolist() == [True, True]
         b.reset(np.array([True, False]))
         assert b.at_rest.tolist() == [False, True]
+
+
+# --------------------------------------------------- hold law referred to the entry force
+def test_hold_share_keeps_the_force_at_rest_zone_entry():
+    """hold_share h: the hold command is -k_rest (F - h F_entry), F_entry the force of the
+    step that entered the zone (0 V there for h = 1), taken again at every new entry."""
+    k_rest = 0.01
+    for h in (1.0, 0.5):
+        c = Controller(pd(e_rest=1e-4, k_rest=k_rest, hold_share=h, u_overlap=0.2,
+                          u_overlap_band=0.001))
+        f_entry = A * 6.0e4  # a loaded piston reaches the target
+        out = c.step(0.0, 0.0, 0.0, P0 + 6.0e4, P0)
+        assert c.at_rest and out.command == -(k_rest * (f_entry - h * f_entry))
+        for k, dp in enumerate((6.3e4, 5.0e4, -1.0e4, 6.0e4), start=1):
+            out = c.step(k * DT, 0.0, 0.5e-4, P0 + dp, P0)
+            assert c.at_rest and out.cmd_unsat == out.command
+            assert out.command == -(k_rest * (A * dp - h * f_entry))
+        c.step(5 * DT, 0.0, 5e-3, P0, P0)  # out of the zone
+        assert not c.at_rest
+        out = c.step(6 * DT, 0.0, 0.0, P0 + 2.0e4, P0)  # a new entry, a new reference
+        assert c.at_rest and out.command == -(k_rest * (A * 2.0e4 - h * (A * 2.0e4)))
+        out = c.step(7 * DT, 0.0, 0.0, P0 + 3.0e4, P0)
+        assert out.command == -(k_rest * (A * 3.0e4 - h * (A * 2.0e4)))
+    c = Controller(pd(e_rest=1e-4, k_rest=k_rest, hold_share=1.0))
+    assert c.step(0.0, 0.0, 0.0, P0 + 6.0e4, P0).command == 0.0  # held, not vented
+
+
+def test_hold_share_zero_or_without_hold_law_is_bit_for_bit():
+    """With k_rest = 0 (0 V hold) or e_rest = 0 (no rest zone) hold_share cannot act: every
+    output equal to the controller without it (every type)."""
+    rng = np.random.default_rng(5)
+    for kind in ('it2', 't1', 'pid'):
+        comp = dict(u_overlap=0.2, u_overlap_band=0.005, e_rest=2e-3, e_rest_hyst=1e-3,
+                    k_rest=0.02, e_fine=5e-3, kd_fine=2.0, u_breakaway=0.01)
+        pairs = [(dict(comp, k_rest=0.0), dict(comp, k_rest=0.0, hold_share=0.7)),
+                 (dict(k_rest=0.02), dict(k_rest=0.02, hold_share=1.0))]
+        for a_fields, b_fields in pairs:
+            a = Controller(ControllerConfig(controller_type=kind, ki=5.0, **a_fields))
+            b = Controller(ControllerConfig(controller_type=kind, ki=5.0, **b_fields))
+            rests = 0
+            for k in range(1000):  # a position swept through the rest zone, noisy pressures
+                y = 4e-3 * math.sin(2.0 * math.pi * k / 300.0)
+                p1 = P0 + rng.normal(0, 2e4)
+                oa = a.step(k * DT, 0.0, y, p1, P0)
+                assert b.step(k * DT, 0.0, y, p1, P0) == oa
+                rests += a.at_rest
+            assert rests > 0 or 'e_rest' not in a_fields
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_hold_share_scalar_reference_fast_equal(seed):
+    """With hold_share in [0, 1] (some members 0 or 1): every output, the rest flags and the
+    integrals equal to 1e-12 in the scalar controller and both engines, over a sequence that
+    enters and leaves the rest zone many times with noisy pressures and dt = 0 holds; a
+    reset(mask) in between restarts the masked members alike."""
+    pytest.importorskip('numba')
+    rng = np.random.default_rng(10 + seed)
+    cfgs = [c.replace(hold_share=(0.0, 1.0, float(rng.uniform(0.0, 1.0)))[(i // 3) % 3])
+            for i, c in enumerate(compensated_configs(30, rng))]
+    assert sum(c.hold_share > 0.0 and c.k_rest > 0.0 and c.e_rest > 0.0 for c in cfgs) >= 8
+    transitions = 0
+    prev = np.zeros(len(cfgs), dtype=bool)
+    for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng):
+        for f in fo._fields:
+            a, b = getattr(fo, f), getattr(ro, f)
+            c = np.array([getattr(o, f) for o in so], dtype=a.dtype)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
+            np.testing.assert_allclose(b, c, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
+        rest = fast.at_rest
+        np.testing.assert_array_equal(rest, ref.at_rest, err_msg=f'k={k}')
+        np.testing.assert_array_equal(rest, [c.at_rest for c in scalar], err_msg=f'k={k}')
+        transitions += int((rest != prev).sum())
+        prev = rest
+        if k == 700:  # restart every other member in all three
+            mask = np.arange(len(cfgs)) % 2 == 0
+            fast.reset(mask)
+            ref.reset(mask)
+            for i in np.flatnonzero(mask):
+                scalar[i].reset()
+            prev = fast.at_rest
+    np.testing.assert_allclose(fast.integral, ref.integral, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(ref.integral, [c.integral for c in scalar], rtol=1e-12,
+                               atol=1e-13)
+    assert transitions > 50
