@@ -9,7 +9,8 @@ Usage (from the repository root, after ``source scripts/env.sh``)::
 Problem: ``tune_offline``'s default run (IT2, Kp/Kd/Ka in ``DEFAULT_BOUNDS``, the default gains
 as the start ``x0``, 0.1 m step, 3 s run, default ``CostWeights``, nominal plant). Each method of
 ``ca_tuner.optim.methods`` is built by ``make_solver`` as ``tune_offline`` builds it (population
-20, 50 iterations: a budget of 1020 evaluations = episodes) and driven by ``run_solver``; a
+20, 50 iterations: a budget of 1020 evaluations = episodes; ``cmaes:10`` is CMA-ES at population
+10 and 101 iterations, the same budget) and driven by ``run_solver``; a
 recording wrapper of the cost counts the evaluations in order, and the ``run_solver`` callback
 checks the count and stops a run once it has got there.
 
@@ -66,6 +67,9 @@ STEP_M = 0.1
 TARGET_MEDIAN = 150
 TARGET_WORST = 300
 MODES = ('noise-free', 'noisy')
+#: the methods of a default run: every method at :data:`POPULATION`, and CMA-ES also at 10
+#: (the same budget in more, smaller generations: fewer episodes to 2 % on this problem)
+DEFAULT_METHODS = (*METHODS, 'cmaes:10')
 MODE_RE = 'noisy+re'
 
 #: Wall time of one episode on a rig-like axis [s], measured (``bench_episodes_online.py``, part
@@ -160,10 +164,33 @@ class Run:
     wall_s: float
 
 
+def parse_method(spec: str) -> tuple[str, int]:
+    """``'cmaes'`` -> ``('cmaes', POPULATION)``, ``'cmaes:10'`` -> ``('cmaes', 10)``."""
+    name, _, pop = spec.partition(':')
+    if name not in METHODS:
+        raise SystemExit(f'bench_episodes: unknown method {name!r} in {spec!r} '
+                         f'(one of {", ".join(METHODS)})')
+    try:
+        population = int(pop) if pop else POPULATION
+    except ValueError:
+        raise SystemExit(f'bench_episodes: population {pop!r} in {spec!r} is not an integer'
+                         ) from None
+    if not 2 <= population <= BUDGET // 2:
+        raise SystemExit(f'bench_episodes: population {population} in {spec!r} is outside '
+                         f'2..{BUDGET // 2}')
+    return name, population
+
+
 def run_one(method: str, seed: int, mode: str, threshold: float, t_end: float,
             stop_at_hit: bool, hold_s: float = 0.0) -> Run:
     """One run of ``method`` (seed ``seed``, ``mode``) on the 0.1 m step at ``hold_s`` [s] of
-    a ``t_end`` [s] run, stopped at the hit if ``stop_at_hit`` (else the full budget)."""
+    a ``t_end`` [s] run, stopped at the hit if ``stop_at_hit`` (else the full budget).
+
+    ``method`` is a name of :data:`METHODS`, optionally with a population (``'cmaes:10'``): the
+    same budget of :data:`BUDGET` episodes, ``BUDGET // population - 1`` iterations.
+    """
+    name, population = parse_method(method)
+    iterations = BUDGET // population - 1
     space = offline_space(['Kp', 'Kd', 'Ka'])
     base = ControllerConfig()
     x0 = space.clip(np.array([base.kp, base.kd, base.ka]))[None, :]
@@ -175,10 +202,10 @@ def run_one(method: str, seed: int, mode: str, threshold: float, t_end: float,
     log = EpisodeLog(cost, judge if noisy else None, threshold,
                      reeval=1 if mode == 'noisy+re' else 0)
     kw: dict[str, object] = {}
-    if method == 'ca':
+    if name == 'ca':
         kw = {'alpha': 0.3, 'beta': 0.5, 'acceptance': 0.35}
-    solver = make_solver(method, space, rng=seed, x0=x0, population=POPULATION,
-                         iterations=ITERATIONS, **kw)
+    solver = make_solver(name, space, rng=seed, x0=x0, population=population,
+                         iterations=iterations, **kw)
     extra = 0 if log.wrapper is None else log.wrapper.repeats
 
     def callback(res: TuneResult) -> bool:
@@ -217,14 +244,17 @@ def main() -> None:
     ap.add_argument('--episode-wall-s', type=float, default=EPISODE_WALL_S,
                     help='hardware wall time of one episode [s] (default %(default)s)')
     ap.add_argument('--t-end', type=float, default=3.0, help='run length [s] (default 3)')
-    ap.add_argument('--methods', default=','.join(METHODS),
-                    help='methods, comma separated (default %(default)s)')
+    ap.add_argument('--methods', default=','.join(DEFAULT_METHODS),
+                    help='methods, comma separated, each optionally with its population '
+                         f'(name:population; default {POPULATION}) (default %(default)s)')
     ap.add_argument('--final', action='store_true',
                     help='add the noisy+re mode and full-budget noisy runs (their final gains)')
     args = ap.parse_args()
     n_seeds = args.seeds if args.seeds is not None else (3 if args.quick else 10)
     seeds = list(range(n_seeds))
     methods = [m.strip() for m in args.methods.split(',') if m.strip()]
+    for m in methods:
+        parse_method(m)
     hw = args.episode_wall_s
     t_start = time.perf_counter()
 
@@ -234,7 +264,8 @@ def main() -> None:
     thr = (1.0 + WITHIN) * ref
     label = f'QUICK: {n_seeds} seeds' if n_seeds < 10 else f'{n_seeds} seeds'
     print(f'episodes until the best-so-far is within {WITHIN:.0%} of the CA reference ({label}; '
-          f'budget {BUDGET} episodes per run, population {POPULATION})')
+          f'budget {BUDGET} episodes per run, population {POPULATION} or the one named: '
+          f'name:population)')
     print(f'problem: IT2 Kp/Kd/Ka, nominal plant, 0.1 m step, {args.t_end:g} s run, start at '
           f'the default gains')
     print(f'reference: best CA cost over its {n_seeds} seeds at {BUDGET} evaluations '
@@ -247,7 +278,7 @@ def main() -> None:
         'time without its reset: return and rest at the start, step, bag scored; '
         'bench_episodes_online.py)' if hw == EPISODE_WALL_S else ' (given)'))
     print()
-    print(f'{"method":<8} {"mode":<10} {"median":>7} {"worst":>7} {"reached":>8} '
+    print(f'{"method":<9} {"mode":<10} {"median":>7} {"worst":>7} {"reached":>8} '
           f'{"median hw":>10} {"worst hw":>10} {"wall/run":>9}', flush=True)
     rows = []
     modes = (*MODES, MODE_RE) if args.final else MODES
@@ -264,7 +295,7 @@ def main() -> None:
             med, worst, ok = summarize(runs)
             wall = float(np.mean([r.wall_s for r in runs]))
             rows.append((method, mode, med, worst))
-            print(f'{method:<8} {mode:<10} {fmt_n(med):>7} {fmt_n(worst):>7} '
+            print(f'{method:<9} {mode:<10} {fmt_n(med):>7} {fmt_n(worst):>7} '
                   f'{ok:>4}/{len(runs):<3} {fmt_h(med, hw):>10} {fmt_h(worst, hw):>10} '
                   f'{wall:8.1f}s', flush=True)
     print()
@@ -279,13 +310,13 @@ def main() -> None:
         print()
         print(f'final gains of full-budget noisy runs ({BUDGET} episodes, no stop): noise-free '
               f'cost / reference, median and worst over the seeds, runs within {WITHIN:.0%}')
-        print(f'{"method":<8} {"mode":<10} {"median":>8} {"worst":>8} {"within":>7}',
+        print(f'{"method":<9} {"mode":<10} {"median":>8} {"worst":>8} {"within":>7}',
               flush=True)
         for mode in ('noisy', MODE_RE):
             for method in methods:
                 runs = [run_one(method, s, mode, thr, args.t_end, False) for s in seeds]
                 ratio = np.array([r.final_true / ref for r in runs])
-                print(f'{method:<8} {mode:<10} {np.median(ratio):8.4f} {ratio.max():8.4f} '
+                print(f'{method:<9} {mode:<10} {np.median(ratio):8.4f} {ratio.max():8.4f} '
                       f'{int(np.sum(ratio <= 1.0 + WITHIN)):>3}/{len(runs):<3}', flush=True)
     print(f'\nwall time of this benchmark: {time.perf_counter() - t_start:.0f} s')
     sys.stdout.flush()

@@ -30,10 +30,11 @@ Four parts, in order:
    budget 1020. The reference is the best noise-free cost the CA reaches with its full
    budget (20 x 50 iterations) over those seeds; a run counts once its best-so-far
    candidate's noise-free cost is within 2 % of it.
-4. **Online (over ROS)**: the ``tuner`` (``method`` cmaes and ca, population 20, ``seed``)
+4. **Online (over ROS)**: the ``tuner`` (``method`` cmaes at population 10 and ca at 20,
+   ``--methods`` as in bench_episodes.py: ``name:population``, ``seed``)
    against ``sim_axis --composed --clock-mode lockstep`` (``lockstep_max_rtf`` 2), noise-free
    and with the noisy preset (``noise_seed`` = the seed), budget ``--budget`` episodes
-   (``iterations = budget / 20 - 1``). The bench reads ``episodes.jsonl`` as it grows; the
+   (``iterations = budget / population - 1``). The bench reads ``episodes.jsonl`` as it grows; the
    best-so-far candidate (lowest observed cost) is re-scored on the core cost (noise-free) and
    the run is stopped (SIGINT, the tuner's clean stop) once it is within 2 % of the
    reference; '>N' if not within the budget. The reset puts every lockstep episode at the
@@ -82,7 +83,7 @@ from pneu_plant_sim.driver.preset import load_preset, preset_path  # noqa: E402
 #: the tuner's default episode: hold [s], scored time after the step [s], step [m]
 HOLD_S, EPISODE_S, STEP_M = 0.2, 1.0, offline.STEP_M
 T_END_S = HOLD_S + EPISODE_S
-METHODS = ('cmaes', 'ca')
+METHODS = ('cmaes:10', 'ca')
 MODES = ('noise-free', 'noisy')
 PRESET = 'noisy_episodes'
 #: lockstep pace of the online runs [x real time] (0, unpaced, lost states here: reruns)
@@ -242,7 +243,7 @@ def online_run(tmp: Path, method: str, seed: int, mode: str, threshold: float,
     group = ProcessGroup(tmp)
     out = tmp / f'{method}-{mode}-{seed}'
     label = f'tuner-{method}-{mode}-{seed}'
-    population = offline.POPULATION
+    name, population = offline.parse_method(method)
     names = [n.lower() for n in judge.space.names]
     n, hit, best, judged, starts = 0, None, math.inf, math.inf, 0
     t0 = time.monotonic()
@@ -254,7 +255,7 @@ def online_run(tmp: Path, method: str, seed: int, mode: str, threshold: float,
         while hit is None:
             if proc is None:
                 starts += 1
-                proc = _tuner(group, out, f'{label}-{starts}', method=method, seed=seed,
+                proc = _tuner(group, out, f'{label}-{starts}', method=name, seed=seed,
                               population=population, iterations=budget // population - 1,
                               extra=('-p', f'settle_timeout_s:={SETTLE_S}',
                                      '-p', f'max_retries:={MAX_RETRIES}'))
@@ -334,12 +335,14 @@ def main() -> int:
     off_seeds = list(range(args.offline_seeds if args.offline_seeds is not None
                            else (3 if q else 10)))
     budget = args.budget if args.budget is not None else (60 if q else 300)
-    if budget % offline.POPULATION or budget < 2 * offline.POPULATION:
-        ap.error(f'--budget {budget} must be a multiple of {offline.POPULATION}, at least '
-                 f'{2 * offline.POPULATION}')
+    methods = [m.strip() for m in args.methods.split(',') if m.strip()]
+    for method in methods:
+        _, pop = offline.parse_method(method)
+        if seeds and (budget % pop or budget < 2 * pop):
+            ap.error(f'--budget {budget} must be a multiple of {method}\'s population {pop}, '
+                     f'at least {2 * pop}')
     n_spread = args.spread_episodes if args.spread_episodes is not None else (8 if q else 25)
     n_wall = args.wall_episodes if args.wall_episodes is not None else (4 if q else 10)
-    methods = [m.strip() for m in args.methods.split(',') if m.strip()]
     t_start = time.perf_counter()
     label = 'QUICK: ' if q else ''
     judge = judge_cost()
@@ -402,7 +405,8 @@ def main() -> int:
         # 3. offline
         print(f'\n3./4. episodes until the best-so-far is within {offline.WITHIN:.0%} of the '
               f'reference (offline {len(off_seeds)} seeds, budget {offline.BUDGET}; online '
-              f'{len(seeds)} seed(s), budget {budget}; population {offline.POPULATION})',
+              f'{len(seeds)} seed(s), budget {budget}; population {offline.POPULATION} or the '
+              f'one named: name:population)',
               flush=True)
         ca_full = [offline.run_one('ca', s, 'noise-free', -math.inf, T_END_S, False, HOLD_S)
                    for s in off_seeds]
@@ -411,7 +415,7 @@ def main() -> int:
         print(f'reference: best CA cost over {len(off_seeds)} seeds at {offline.BUDGET} '
               f'evaluations {ref:.5g} m^2 s (threshold {thr:.5g}); hardware time at '
               f'{hw:.2f} s per episode', flush=True)
-        print(f'{"method":<7} {"mode":<10} {"loop":<8} {"seeds":>5} {"median":>7} {"worst":>7} '
+        print(f'{"method":<8} {"mode":<10} {"loop":<8} {"seeds":>5} {"median":>7} {"worst":>7} '
               f'{"reached":>7} {"wall/run":>9} {"ep/min":>7} {"median hw":>10} '
               f'{"worst hw":>10}', flush=True)
         for mode in MODES:
@@ -427,7 +431,7 @@ def main() -> int:
                     wall = statistics.fmean(r.wall_s for r in runs)
                 med, worst, ok = _stats(hits)
                 b = offline.BUDGET
-                print(f'{method:<7} {mode:<10} {"offline":<8} {len(hits):>5} {_n(med, b):>7} '
+                print(f'{method:<8} {mode:<10} {"offline":<8} {len(hits):>5} {_n(med, b):>7} '
                       f'{_n(worst, b):>7} {ok:>3}/{len(hits):<3} {wall:>8.1f}s {"":>7} '
                       f'{_hw(med, b, hw):>10} {_hw(worst, b, hw):>10}', flush=True)
         # 4. online
@@ -446,7 +450,7 @@ def main() -> int:
                 per_min = 60.0 * sum(r.episodes for r in runs) / sum(r.wall_s for r in runs)
                 reruns = sum(r.reruns for r in runs)
                 resumes = sum(r.resumes for r in runs)
-                print(f'{method:<7} {mode:<10} {"online":<8} {len(runs):>5} '
+                print(f'{method:<8} {mode:<10} {"online":<8} {len(runs):>5} '
                       f'{_n(med, budget):>7} {_n(worst, budget):>7} {ok:>3}/{len(runs):<3} '
                       f'{wall:>8.0f}s {per_min:>7.1f} {_hw(med, budget, hw):>10} '
                       f'{_hw(worst, budget, hw):>10}   hits {[r.hit for r in runs]}, '

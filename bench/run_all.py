@@ -2,9 +2,9 @@
 
 Each benchmark measures its baseline in the same run and prints the ratio. Options are passed
 on: ``make bench ARGS=--quick`` shortens the ROS real-time runs to 10 s, runs the episodes
-benchmark on 3 seeds instead of 10, the distributed benchmark on small problems and the
-online episodes benchmark on 1 seed with a budget of 60 episodes (about 1 h without
-``--quick``: 3 seeds, budget 300).
+and warm-start benchmarks on 3 seeds instead of 10, the distributed benchmark on small
+problems and the online episodes benchmark on 1 seed with a budget of 60 episodes (about 1 h
+without ``--quick``: 3 seeds, budget 300).
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ def main() -> int:
             continue
         print(f'\n## {name}', flush=True)
         args = [sys.executable, str(path)] + (['--quick'] if quick and name in (
-            'bench_ros.py', 'bench_tuning.py', 'bench_episodes.py', 'bench_moves.py',
-            'bench_distributed.py', 'bench_soak.py', 'bench_episodes_online.py') else [])
+            'bench_ros.py', 'bench_tuning.py', 'bench_episodes.py', 'bench_warm_start.py',
+            'bench_moves.py', 'bench_distributed.py', 'bench_soak.py',
+            'bench_episodes_online.py') else [])
         if subprocess.call(args) != 0:
             failed.append(name)
     if failed:

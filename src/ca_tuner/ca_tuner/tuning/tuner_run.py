@@ -335,7 +335,8 @@ class TunerRun:
     def _step_episode(self, worker: int, bag: Path, x: Mapping[str, float]) -> EpisodeResult:
         s, axis = self.s, self.axes[worker]
         if self._has_reset[worker]:
-            axis.confirm_setpoint(s['start_m'])
+            if (unconfirmed := self._confirm_start(axis)) is not None:
+                return unconfirmed
             # back to the start with the candidate's own gains, so that the reset below is a
             # small jump and the controller's filters start nearly at rest
             axis.wait_for_rest(s['start_m'], timeout_s=s['settle_timeout_s'])
@@ -347,7 +348,8 @@ class TunerRun:
         # no reset service (a real driver): back to the start under the incumbent's gains,
         # still there for rest_time_s, then the candidate's gains and the step
         self._restore_incumbent(axis, 'return to the start')
-        axis.confirm_setpoint(s['start_m'])
+        if (unconfirmed := self._confirm_start(axis)) is not None:
+            return unconfirmed
         if not axis.wait_still(s['start_m'], self.rest, s['settle_timeout_s']):
             return EpisodeResult(None, False, f'invalid: the axis did not rest at start_m = '
                                  f"{s['start_m']} m within settle_timeout_s = "
@@ -360,7 +362,18 @@ class TunerRun:
             step_profile(s['start_m'], s['step_m'], s['hold_s']), s['hold_s'] + s['episode_s'],
             bag, storage=s['storage'], step_size_m=s['step_m'], limits=self.limits,
             wall_timeout_s=s['episode_timeout_s'], setpoint_timeout_s=s['setpoint_timeout_s'],
-            after_change_s=s['episode_s'])
+            after_change_s=s['episode_s'], confirm_timeout_s=None)  # confirmed above
+
+    def _confirm_start(self, axis: Axis) -> EpisodeResult | None:
+        """Send ``start_m`` until the controller reports it; None once it does, else an
+        invalid episode (run again by the retry loop): a loaded machine was seen to delay the
+        runner's view of the controller beyond the confirmation time, once, and a fatal error
+        there ended a whole run."""
+        try:
+            axis.confirm_setpoint(self.s['start_m'])
+        except TunerError as err:
+            return EpisodeResult(None, False, f'invalid: {err}', 0, 0.0, False)
+        return None
 
 
 def _wall_stats(records: Sequence[EpisodeRecord]) -> dict[str, float | int | None]:

@@ -55,13 +55,14 @@ class FakeAxis:
     def __init__(self, ns: str, *, locked: bool = False, reset: bool = True,
                  refuse: float | None = None, invalid: int = 0,
                  refuse_after: int | None = None, restless: int = 0,
-                 abort: float | None = None) -> None:
+                 abort: float | None = None, unconfirmed: int = 0) -> None:
         self.ns = ns
         self.params = {**ControllerConfig().to_params(), 'gains_locked': locked}
         self.reset, self.refuse, self.invalid = reset, refuse, invalid
         self.refuse_after = refuse_after  # refuse every set_gains call after this many
         self.restless = restless  # wait_still fails this many times
         self.abort = abort  # episodes with kp above this are aborted by the safety monitor
+        self.unconfirmed = unconfirmed  # confirm_setpoint times out this many times
         self.calls: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
 
@@ -94,6 +95,10 @@ class FakeAxis:
     def confirm_setpoint(self, position: float, timeout_s: float = 5.0,
                          repeat_s: float = 0.2) -> None:
         self._call('confirm_setpoint', position)
+        if self.unconfirmed:
+            self.unconfirmed -= 1
+            raise TunerError(f'{self.ns or "/"}: the controller did not confirm the setpoint '
+                             f'{position!r} m within {timeout_s} s (last seen: 0.1)')
 
     def wait_for_rest(self, position_m: float, *, tol_m: float = 1e-3, tol_m_s: float = 5e-3,
                       timeout_s: float = 2.0) -> bool:
@@ -270,6 +275,22 @@ def test_an_axis_that_does_not_rest_gives_an_invalid_episode_run_again(tmp_path:
     assert axis.names().count('wait_still') == 4 + 2
     assert axis.names().count('run_episode') == 4
     assert sum('did not rest at start_m' in w for w in lines.warn) == 2
+
+
+@pytest.mark.parametrize('reset', [True, False])
+def test_an_unconfirmed_start_gives_an_invalid_episode_run_again(tmp_path: Path, reset: bool
+                                                                 ) -> None:
+    """A start setpoint the controller does not confirm in time is an invalid episode, run
+    again (not an error that ends the run); the episodes all run."""
+    axis = FakeAxis('', reset=reset, unconfirmed=2)
+    tuner, lines = _run(settings(tmp_path, iterations=0), [axis])
+    summary = tuner.run()
+    episode = 'run_reset_step' if reset else 'run_episode'
+    assert axis.names().count(episode) == 4
+    assert axis.names().count('confirm_setpoint') == 4 + 2
+    assert sum('did not confirm the setpoint' in w and 'running it again' in w
+               for w in lines.warn) == 2
+    assert all(e['completed'] for e in summary['episodes'])
 
 
 @pytest.mark.parametrize('reset', [True, False])

@@ -207,13 +207,11 @@ def drive_all(cfgs, n_steps, rng, hold_prob=0.05):
         y = y + DT * 0.3 * fo.command + rng.normal(0.0, 2e-6, n)
 
 
-@pytest.mark.parametrize('seed', [0, 1])
-def test_compensation_scalar_reference_fast_equal(seed):
-    """Every output equal to 1e-12 (scalar, numpy reference, numba), the rest flags and the
-    integrals equal; the sequence enters and leaves the rest zone many times."""
-    pytest.importorskip('numba')
-    rng = np.random.default_rng(seed)
-    cfgs = compensated_configs(30, rng)
+def assert_engines_agree(cfgs, rng, reset_at: int | None = None) -> int:
+    """Drive ``cfgs`` in the scalar controller and both engines (:func:`drive_all`): every
+    output, the rest flags and the integrals equal to 1e-12; with ``reset_at`` a
+    ``reset(mask)`` of every other member at that step in all three. Returns the number of
+    rest-zone transitions."""
     transitions = 0
     prev = np.zeros(len(cfgs), dtype=bool)
     for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng):
@@ -227,10 +225,26 @@ def test_compensation_scalar_reference_fast_equal(seed):
         np.testing.assert_array_equal(rest, [c.at_rest for c in scalar], err_msg=f'k={k}')
         transitions += int((rest != prev).sum())
         prev = rest
+        if k == reset_at:  # restart every other member in all three
+            mask = np.arange(len(cfgs)) % 2 == 0
+            fast.reset(mask)
+            ref.reset(mask)
+            for i in np.flatnonzero(mask):
+                scalar[i].reset()
+            prev = fast.at_rest
     np.testing.assert_allclose(fast.integral, ref.integral, rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(ref.integral, [c.integral for c in scalar], rtol=1e-12,
                                atol=1e-13)
-    assert transitions > 50
+    return transitions
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_compensation_scalar_reference_fast_equal(seed):
+    """Every output equal to 1e-12 (scalar, numpy reference, numba), the rest flags and the
+    integrals equal; the sequence enters and leaves the rest zone many times."""
+    pytest.importorskip('numba')
+    rng = np.random.default_rng(seed)
+    assert assert_engines_agree(compensated_configs(30, rng), rng) > 50
 
 
 def test_compensation_reset_mask_clears_the_rest_flag():
@@ -303,27 +317,4 @@ def test_hold_share_scalar_reference_fast_equal(seed):
     cfgs = [c.replace(hold_share=(0.0, 1.0, float(rng.uniform(0.0, 1.0)))[(i // 3) % 3])
             for i, c in enumerate(compensated_configs(30, rng))]
     assert sum(c.hold_share > 0.0 and c.k_rest > 0.0 and c.e_rest > 0.0 for c in cfgs) >= 8
-    transitions = 0
-    prev = np.zeros(len(cfgs), dtype=bool)
-    for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng):
-        for f in fo._fields:
-            a, b = getattr(fo, f), getattr(ro, f)
-            c = np.array([getattr(o, f) for o in so], dtype=a.dtype)
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
-            np.testing.assert_allclose(b, c, rtol=1e-12, atol=1e-13, err_msg=f'{f}, k={k}')
-        rest = fast.at_rest
-        np.testing.assert_array_equal(rest, ref.at_rest, err_msg=f'k={k}')
-        np.testing.assert_array_equal(rest, [c.at_rest for c in scalar], err_msg=f'k={k}')
-        transitions += int((rest != prev).sum())
-        prev = rest
-        if k == 700:  # restart every other member in all three
-            mask = np.arange(len(cfgs)) % 2 == 0
-            fast.reset(mask)
-            ref.reset(mask)
-            for i in np.flatnonzero(mask):
-                scalar[i].reset()
-            prev = fast.at_rest
-    np.testing.assert_allclose(fast.integral, ref.integral, rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(ref.integral, [c.integral for c in scalar], rtol=1e-12,
-                               atol=1e-13)
-    assert transitions > 50
+    assert assert_engines_agree(cfgs, rng, reset_at=700) > 50
