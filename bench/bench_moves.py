@@ -7,7 +7,7 @@ Usage (from the repository root, after ``source scripts/env.sh``)::
 
 For every shipped controller (the default of each ``controller_type`` and every controller
 parameter file in ``src/*/config/``), the moves of :func:`ca_tuner.scoring.moves.standard_moves`
-(28 steps of 2-200 mm from three starts, a hold under a 64 N load step, a 200 mm S-curve) run
+(28 steps of 2-200 mm from three starts, a hold under a 63.4 N load step, a 200 mm S-curve) run
 on two sets of 19 plants (:func:`~ca_tuner.scoring.moves.move_plants`: the base, its mass
 -+30 %, its 16 Table 1 corners):
 

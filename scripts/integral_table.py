@@ -24,7 +24,7 @@ integral, chosen the same way for every type:
    its type's moderate integral gain ``Ka Ki`` (for a file: ``ki`` = that / the file's ``Ka``;
    the row says whether the file's normal law then still meets the margin limits): the
    worst and the mean of the benchmark's metrics, the worst 2 % settling of the 100 mm steps,
-   the steady-state error of the load hold (64 N against the motion) and how many of the four
+   the steady-state error of the load hold (63.4 N against the motion) and how many of the four
    ``MoveTargets()`` are met; ``--quick``: only the 100 mm steps, the hold and the track.
 
     python scripts/integral_table.py [--quick] [--no-moves] [--seed 0]

@@ -164,9 +164,10 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
     data = [rep['variation']['controllers'][k]['per_plant']['settling_time_s'] for k in order]
     data = [[x if math.isfinite(x) else float(res.t_s[-1]) for x in d] for d in data]
     a2.boxplot(data)
+    # one rotated line per box: 18 boxes leave no room for horizontal labels
     a2.set_xticks(range(1, len(order) + 1),
-                  [short_label(k).replace(' ', '\n') + f'\n{k.split("_")[2]}' for k in order],
-                  fontsize=6)
+                  [f'{short_label(k)}, {k.split("_")[2]}' for k in order], fontsize=6,
+                  rotation=90)
     a2.set_yscale('log')
     a2.set_ylabel('2 % settling time [s]')
     a2.set_title('settling time over all plants')

@@ -47,6 +47,21 @@ def _structure_comparison(rep: dict[str, Any], order: Sequence[str]) -> str:
             + _table(['structure', 'IT2', 'T1', 'PID', 'IT2 vs best other [%]'], rows))
 
 
+def _bb_horizon_s(lim: dict[str, Any]) -> float:
+    """The simulated horizon [s] of the bang-bang searches (NaN if none ran)."""
+    hs = [to_float(s.get('horizon_s')) for s in lim['searches'].values()]
+    return hs[0] if hs else math.nan
+
+
+def _hold_loads(ra: dict[str, Any]) -> str:
+    """The load step of the benchmark's hold [N] as text: one figure if every plant set has
+    the same, else one per set (``'<a> N (ideal), <b> N (realistic)'``)."""
+    loads = {name: fmt(sec.get('hold_load_n')) for name, sec in ra['sets'].items()}
+    if len(set(loads.values())) == 1:
+        return f'{next(iter(loads.values()))} N'
+    return ', '.join(f'{v} N ({name})' for name, v in loads.items())
+
+
 def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     """The report text; every figure is read from ``rep`` (the JSON written beside it)."""
     b = rep['budget']
@@ -262,19 +277,22 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
         't3, -10 V until t4), then 0 V (closed valve: the piston comes to rest on its trapped '
         'air). scipy differential evolution over the switching durations (then Nelder-Mead) '
         'minimizes the 2 % settling time (the controllers\' metric) subject to zero overshoot, '
-        'at 0.1 ms resolution. The limit is the best feasible sequence. With only two '
-        'switches the closed valve leaves the pneumatic spring charged and the piston rings '
-        'past the target, so that search may find no zero-overshoot move at all; it is '
-        'reported anyway.\n')
+        'at 0.1 ms resolution; a sequence is feasible when it never overshoots and settles '
+        f'within the {fmt(_bb_horizon_s(lim), 3, 1e3)} ms horizon. The limit is the best '
+        'feasible sequence. With only two switches the closed valve leaves the pneumatic '
+        'spring charged: the piston rings past the target or springs back short of it (final '
+        'error), so that search may find no feasible move at all; it is reported anyway.\n')
     rows = []
     for name, s in lim['searches'].items():
         rows.append([name.replace('_', ' '),
                      ', '.join(f'{x * 1e3:.2f}' for x in s['switching_times_s']),
                      fmt(s['settling_time_s'], 4, 1e3), fmt(s['rise_time_s'], 3, 1e3),
-                     fmt(s['overshoot_pct']), fmt(s['final_speed_m_s']),
-                     'yes' if s['feasible'] else 'no', str(s['nfev'])])
+                     fmt(s['overshoot_pct']), fmt(s['final_error_m'], 3, 1e3),
+                     fmt(s['final_speed_m_s']), 'yes' if s['feasible'] else 'no',
+                     str(s['nfev'])])
     add(_table(['sequence', 'switch times [ms]', '2 % settling [ms]', 'rise [ms]',
-                'overshoot [%]', 'final speed [m/s]', 'feasible', 'simulations'], rows))
+                'overshoot [%]', 'final error [mm]', 'final speed [m/s]', 'feasible',
+                'simulations'], rows))
     add(f'**Limit: {fmt(lim["limit_settling_time_s"], 4, 1e3)} ms.** Settling time of each '
         'controller (0.1 m, nominal) as a multiple of it:\n')
     step = rep['steps']['step_100mm']['controllers']
@@ -323,7 +341,8 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     tg = ra['targets']
     add('## 10. The real axis: the move benchmark\n')
     add('The moves a user makes (doc/tuning.md, \'Move benchmark\'): steps of 2 to 200 mm both '
-        'ways from three starts, a hold under a 64 N load step, a 200 mm S-curve; on the '
+        'ways from three starts, a hold under a ' + _hold_loads(ra) + ' load step (15 % of '
+        'A (Ps - Patm)), a 200 mm S-curve; on the '
         'paper\'s plant (*ideal*) and on the `' + ra['preset'] + '` preset of `plant_sim` '
         '(*realistic*: stiction, valve overlap and leakage, unequal flow gains, quantized and '
         'noisy sensors), each with its mass -+30 % and its Table 1 corners. Targets (worst '

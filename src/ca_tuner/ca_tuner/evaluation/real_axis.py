@@ -4,8 +4,9 @@ report controller on the paper's plant and on the ``realistic_32mm`` preset of `
 The moves, plants, metrics and targets are those of :mod:`ca_tuner.scoring.moves`
 (doc/tuning.md, 'Move benchmark'). Full budget: every move on the 19 plants of each set;
 quick: the 100 mm steps, the hold and the track on the base plant and its two masses. The
-record holds, per plant set and controller, the worst and mean of each metric, the targets
-met or missed, and the worst settling time per step size (the figure).
+record holds, per plant set, the load step of the hold [N] and, per controller, the worst and
+mean of each metric, the targets met or missed, and the worst settling time per step size (the
+figure).
 """
 
 from __future__ import annotations
@@ -61,8 +62,11 @@ def run_real_axis(configs: dict[str, ControllerConfig], *, quick: bool, seed: in
         if quick:
             plants = plants[:3]
             moves = [m for m in moves if m.kind != 'step' or round(abs(m.size_m), 3) == 0.1]
+        holds = [m.load_n for m in moves if m.kind == 'hold']
         sec: dict[str, Any] = {'plants': [n for n, _ in plants],
-                               'moves': [m.name for m in moves], 'controllers': {}}
+                               'moves': [m.name for m in moves],
+                               'hold_load_n': holds[0] if holds else math.nan,
+                               'controllers': {}}
         for key, config in configs.items():
             res = run_moves(config, plants, moves, sensor=sensor, seed=seed)
             checks = targets.check(res)

@@ -7,7 +7,7 @@ One 0.1 m step says little about an axis in service, so a controller is also jud
   of Table 1's ``x_init`` range and mid-stroke; a move whose target would come closer than
   ``end_clearance_m`` to an end stop is left out);
 * a hold at mid-stroke under a load step of 15 % of the cylinder's largest static force
-  ``A (Ps - Pa)`` (64 N on Table 1's axis), applied at ``t = 0.2 s`` against the motion (eq 2);
+  ``A (Ps - Pa)`` (63.4 N on Table 1's axis), applied at ``t = 0.2 s`` against the motion (eq 2);
 * an S-curve track: a minimum-jerk move of 200 mm in 0.6 s through mid-stroke.
 
 Each runs on every plant of a set (:func:`move_plants`: a preset, its mass -30 % and +30 %,

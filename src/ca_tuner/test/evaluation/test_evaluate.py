@@ -13,13 +13,15 @@ import pytest
 from ca_tuner.cli.evaluate import main
 from ca_tuner.cli.tune_offline import main as tune_main
 from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
-from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, json_clean
+from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, fmt, json_clean
 from ca_tuner.evaluation.common import to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
 from ca_tuner.evaluation.real_axis import run_real_axis
 from ca_tuner.scoring.margins import linearize_controller, loop_tf
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
+from ca_tuner.scoring.moves import LOAD_SHARE
 from it2flc_controller import ControllerConfig
+from pneu_plant_sim.driver.preset import load_preset
 from pneu_plant_sim.linear import freqresp, operating_point, plant_tf
 from pneu_plant_sim.params import PlantParams
 
@@ -296,3 +298,69 @@ def test_evaluate_margins_option_tunes_with_the_margin_constraints(
     # the shipped defaults meet the limits, so a margin-constrained tuning never ends worse
     # than a penalty: its best cost is below the penalty weight
     assert all(rep['tuning'][k]['cost_m2s'] < limits['weight'] for k in rep['controllers'])
+
+
+def _md_section(md: str, head: str) -> str:
+    """The text of the report section starting at ``head`` up to the next ``## ``."""
+    start = md.index(head)
+    end = md.find('\n## ', start + len(head))
+    return md[start:] if end < 0 else md[start:end]
+
+
+def test_evaluate_real_axis_text_quotes_the_benchmark_load(
+        report: tuple[Path, dict[str, Any]]) -> None:
+    """Section 10 quotes the hold's load step of the move benchmark (15 % of A (Ps - Patm) of
+    each set's plant, recorded per set), not a fixed figure."""
+    out, rep = report
+    sec10 = _md_section((out / 'report.md').read_text(encoding='utf-8'), '## 10.')
+    bases = {'ideal': PlantParams.nominal(), 'realistic': load_preset('realistic_32mm').params}
+    loads = []
+    for set_name, sec in rep['real_axis']['sets'].items():
+        p = bases[set_name]
+        load = sec['hold_load_n']
+        assert load == pytest.approx(LOAD_SHARE * p.A * (p.Ps - p.Patm))
+        hold = next(m for m in sec['moves'] if m.startswith('hold'))
+        assert f'{load:.0f} N load step' in hold
+        loads.append(fmt(load))
+    if len(set(loads)) == 1:
+        assert f'a hold under a {loads[0]} N load step' in sec10
+    else:
+        assert all(f'{v} N ({name})' in sec10
+                   for v, name in zip(loads, rep['real_axis']['sets'], strict=True))
+
+
+def test_evaluate_physical_limit_table_shows_why_a_search_is_infeasible(
+        report: tuple[Path, dict[str, Any]]) -> None:
+    """Section 8's table gives every search's overshoot and final error beside its flag, so an
+    infeasible search shows whether it overshot or stopped short; feasible means no overshoot
+    and settled within the horizon."""
+    out, rep = report
+    sec8 = _md_section((out / 'report.md').read_text(encoding='utf-8'), '## 8.')
+    assert '| final error [mm] |' in sec8
+    for name, s in rep['physical_limit']['searches'].items():
+        row = next(line for line in sec8.splitlines()
+                   if line.startswith(f'| {name.replace("_", " ")} |'))
+        cells = [c.strip() for c in row.strip('|').split('|')]
+        assert cells[4] == fmt(s['overshoot_pct'])
+        assert cells[5] == fmt(s['final_error_m'], 3, 1e3)
+        assert s['feasible'] == (_num(s['overshoot_pct']) == 0.0
+                                 and math.isfinite(_num(s['settling_time_s'])))
+        assert cells[7] == ('yes' if s['feasible'] else 'no')
+
+
+def test_evaluate_structure_comparison_follows_from_the_variation(
+        report: tuple[Path, dict[str, Any]]) -> None:
+    """The structure-for-structure table (section 9) has one row per structure: the robust
+    slots' worst-corner costs and IT2 against the better of T1 and PID in %."""
+    out, rep = report
+    sec9 = _md_section((out / 'report.md').read_text(encoding='utf-8'), '## 9.')
+    assert '| structure | IT2 | T1 | PID | IT2 vs best other [%] |' in sec9
+    var = rep['variation']['controllers']
+    for structure in ('paper', 'pf', 'pfi'):
+        cost = {t: _num(var[f'{t}_{structure}_worst']['worst_corner_cost_m2s'])
+                for t in ('it2', 't1', 'pid')}
+        other = min(cost['t1'], cost['pid'])
+        rel = 100.0 * (cost['it2'] - other) / other
+        row = (f'| {structure} | {fmt(cost["it2"], 4)} | {fmt(cost["t1"], 4)} | '
+               f'{fmt(cost["pid"], 4)} | {fmt(rel, 3)} |')
+        assert row in sec9
