@@ -13,15 +13,16 @@ from typing import TYPE_CHECKING
 from pneu_util.lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from ca_tuner.evaluation.analysis import bang_bang_limit, disturbance_recovery
+    from ca_tuner.evaluation.analysis import disturbance_recovery
     from ca_tuner.evaluation.common import PAPER_TABLE5, Budget
     from ca_tuner.evaluation.report import run_evaluation
+    from ca_tuner.scoring.floor import bang_bang_limit
     from ca_tuner.scoring.margins import linearize_controller, loop_tf
 
 _EXPORTS = {
     'Budget': 'ca_tuner.evaluation.common',
     'PAPER_TABLE5': 'ca_tuner.evaluation.common',
-    'bang_bang_limit': 'ca_tuner.evaluation.analysis',
+    'bang_bang_limit': 'ca_tuner.scoring.floor',
     'disturbance_recovery': 'ca_tuner.evaluation.analysis',
     'linearize_controller': 'ca_tuner.scoring.margins',
     'loop_tf': 'ca_tuner.scoring.margins',

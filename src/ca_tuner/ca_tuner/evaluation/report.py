@@ -49,7 +49,6 @@ from typing import Any
 import numpy as np
 
 from ca_tuner.errors import TunerError
-from ca_tuner.evaluation.analysis import bang_bang_limit
 from ca_tuner.evaluation.common import (
     BB_SWITCHES,
     CONTROLLER_TYPES,
@@ -83,6 +82,7 @@ from ca_tuner.evaluation.experiments import (
 from ca_tuner.evaluation.figures import write_figures
 from ca_tuner.evaluation.markdown import markdown_report
 from ca_tuner.evaluation.real_axis import run_real_axis
+from ca_tuner.scoring.floor import bang_bang_limit
 from ca_tuner.scoring.margins import MarginLimits
 from ca_tuner.scoring.profile import Profile
 from ca_tuner.tuning.offline import write_params_yaml

@@ -12,11 +12,12 @@ import pytest
 
 from ca_tuner.cli.evaluate import main
 from ca_tuner.cli.tune_offline import main as tune_main
-from ca_tuner.evaluation.analysis import _bb_voltage, disturbance_recovery
+from ca_tuner.evaluation.analysis import disturbance_recovery
 from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, fmt, json_clean
 from ca_tuner.evaluation.common import to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
 from ca_tuner.evaluation.real_axis import run_real_axis
+from ca_tuner.scoring.floor import _bb_voltage
 from ca_tuner.scoring.margins import linearize_controller, loop_tf
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.scoring.moves import LOAD_SHARE
