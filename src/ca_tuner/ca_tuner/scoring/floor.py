@@ -51,7 +51,7 @@ import numpy as np
 from scipy import optimize as sopt
 
 from ca_tuner.errors import TunerError
-from ca_tuner.scoring.metrics import step_metrics
+from ca_tuner.scoring.metrics import first_crossing, step_metrics
 from pneu_plant_sim.integrate import choose_substeps, simulate, step_batch
 from pneu_plant_sim.model import P1, P2, V, X, initial_state
 from pneu_plant_sim.params import PlantParams, stack
@@ -109,20 +109,6 @@ def _run(params: PlantParams, x0: Array, u: Array, dt_s: float, substeps: int) -
     b = u.shape[0]
     _, states = simulate(stack([params] * b), u, dt_s, x0=x0, substeps=substeps)
     return np.asarray(states)
-
-
-def _entry(t: Array, err: Array, band: float) -> float:
-    """First time [s] the signed error ``err = s (x - target)`` [m] reaches ``-band``
-    (interpolated between samples; inf if never)."""
-    hit = np.nonzero(err >= -band)[0]
-    if hit.size == 0:
-        return math.inf
-    k = int(hit[0])
-    if k == 0:
-        return float(t[0])
-    e0, e1 = err[k - 1], err[k]
-    frac = (-band - e0) / (e1 - e0) if e1 != e0 else 1.0
-    return float(t[k - 1] + frac * (t[k] - t[k - 1]))
 
 
 def _settle(t: Array, dev: Array, band: float) -> Array:
@@ -212,13 +198,13 @@ def settling_floor(params: PlantParams, start_m: float, step_m: float, *,
     band = max(settle_band * abs(step_m), band_floor_m)
     sub = choose_substeps(params, dt_s)
     n = int(round(horizon_s / dt_s))
-    t = np.arange(n + 1) * dt_s
+    t = np.arange(n + 1, dtype=np.float64) * dt_s
     x0 = initial_state(params, start_m)[None, :]
 
     # 1. reach: the full valve from t = 0
     full = _run(params, x0, np.full((1, n), u_dir), dt_s, sub)[0]
     err = s * (full[:, X] - target)
-    t_reach = _entry(t, err, band)
+    t_reach = first_crossing(t, err, -band)  # err = s (x - target) reaches -band
     k_reach = n if math.isinf(t_reach) else int(math.ceil(t_reach / dt_s))
     v_peak = float(np.max(np.abs(full[:k_reach + 1, V])))
 
@@ -244,7 +230,7 @@ def settling_floor(params: PlantParams, start_m: float, step_m: float, *,
         over, states = overshoots(lo)
         if not over:
             t_switch = lo * dt_s
-            t_brake = _entry(t, s * (states[:, X] - target), band)
+            t_brake = first_crossing(t, s * (states[:, X] - target), -band)
 
     # 3. bang-bang settling: coarse-to-fine grid of (t1, t2 - t1, t3 - t2)
     best = (math.inf, (math.nan, math.nan, math.nan))

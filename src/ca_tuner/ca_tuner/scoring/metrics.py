@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ca_tuner.errors import TunerError
 from ca_tuner.records import StepMetrics, TrackingMetrics
 
-__all__ = ['step_metrics', 'tracking_metrics']
+__all__ = ['first_crossing', 'step_metrics', 'tracking_metrics']
 
 Array = NDArray[np.float64]
 
@@ -108,8 +108,9 @@ def _from(t: Array, x: Array, t0: float) -> tuple[Array, Array]:
     return np.concatenate([[t0], t[k:]]), np.concatenate([[x0], x[k:]])
 
 
-def _first_crossing(t: Array, z: Array, level: float) -> float:
-    """First time z reaches ``level`` from below (interpolated); inf if never."""
+def first_crossing(t: Array, z: Array, level: float) -> float:
+    """First time [s] the samples ``z`` reach ``level`` from below (interpolated between
+    samples; ``t[0]`` if already there; inf if never)."""
     hit = np.nonzero(z >= level)[0]
     if hit.size == 0:
         return math.inf
@@ -226,8 +227,8 @@ def step_metrics(
 
     if size != 0.0 and math.isfinite(size):
         z = (yp - y0) / size
-        t10 = _first_crossing(tp, z, 0.1)
-        t90 = _first_crossing(tp, z, 0.9)
+        t10 = first_crossing(tp, z, 0.1)
+        t90 = first_crossing(tp, z, 0.9)
         rise = t90 - t10 if math.isfinite(t90) else math.inf
         dev = np.abs(r_f - yp)
         limit = band * abs(size)
