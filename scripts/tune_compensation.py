@@ -43,6 +43,11 @@ the shipped file (the figures of ``python bench/bench_moves.py``). The printed
 
     python scripts/tune_compensation.py --type it2 [--evaluate]
 
+Options for a search from elsewhere: ``--warm-file FILE`` starts at a parameter file (its
+``hold_share`` too) instead of :data:`WARM_START`, ``--sigma0`` sets the CMA-ES step (share of
+the box), ``--settle-weight W`` multiplies the 100 mm settling target's excess terms in the
+cost (1: the cost above).
+
 (run in the built workspace: ``source scripts/env.sh`` first; about 8 min of one core per
 type, 1.5-2 s per candidate; the three types take the same budget).
 """
@@ -143,10 +148,13 @@ def fields_of(kind: str, values: dict[str, float]) -> dict[str, float]:
     return d
 
 
-def point_of(kind: str, config: ControllerConfig, space: SearchSpace) -> np.ndarray:
-    """The point of ``space`` nearest to ``config`` (warm start; ``hold_share`` 0.5)."""
+def point_of(kind: str, config: ControllerConfig, space: SearchSpace, *,
+             hold_share: float | None = 0.5) -> np.ndarray:
+    """The point of ``space`` nearest to ``config`` (warm start; ``hold_share`` 0.5, None:
+    the config's)."""
     share = config.e_rest_hyst / max(E_REST_TOTAL - config.e_rest, 1e-12)
-    values = {'hyst_share': share, 'hold_share': 0.5}
+    values = {'hyst_share': share,
+              'hold_share': config.hold_share if hold_share is None else hold_share}
     x = [values.get(v.name, getattr(config, v.name, 0.0)) for v in space.variables]
     return space.clip(np.array(x, dtype=float))
 
@@ -165,9 +173,11 @@ def tuning_moves(moves: Sequence[Move]) -> list[Move]:
     return [m for m in moves if m.name in keep or m.kind != 'step']
 
 
-def move_cost(metrics: Sequence[MoveMetrics], targets: MoveTargets) -> float:
+def move_cost(metrics: Sequence[MoveMetrics], targets: MoveTargets, *,
+              settle_weight: float = 1.0) -> float:
     """The scalar cost of one candidate's runs (module docstring): with every target met only
-    the settling term is left, ``W_SETTLE`` times at most 1."""
+    the settling term is left, ``W_SETTLE`` times at most 1. ``settle_weight`` multiplies the
+    settling target's excess terms (1: the cost of the shipped files' search)."""
     cost = 0.0
     for name, field in TARGET_FIELDS:
         limit = getattr(targets, field)
@@ -179,7 +189,7 @@ def move_cost(metrics: Sequence[MoveMetrics], targets: MoveTargets) -> float:
                        if m.kind == 'step' and '100 mm' in m.move])
     settle = np.minimum(settle, 3.0)
     excess = np.minimum(CAP, np.maximum(0.0, settle / targets.settling_100mm_max_s - 1.0))
-    cost += float(excess.max()) + W_MEAN * float(excess.mean())
+    cost += settle_weight * (float(excess.max()) + W_MEAN * float(excess.mean()))
     cost += W_SETTLE * float(settle.mean()) / targets.settling_100mm_max_s
     return cost
 
@@ -234,6 +244,12 @@ def main() -> int:
     ap.add_argument('--population', type=int, default=12)
     ap.add_argument('--iterations', type=int, default=24, help='generations after the first')
     ap.add_argument('--seed', type=int, default=0, help='optimizer and noise seed')
+    ap.add_argument('--settle-weight', type=float, default=1.0,
+                    help="weight of the 100 mm settling target's excess in the cost")
+    ap.add_argument('--warm-file', type=Path,
+                    help='start at this parameter file (e.g. the shipped one) instead of '
+                         'WARM_START')
+    ap.add_argument('--sigma0', type=float, default=0.25, help='CMA-ES step, share of the box')
     ap.add_argument('--evaluate', action='store_true',
                     help='also run the full benchmark on the result and the shipped file')
     args = ap.parse_args()
@@ -263,7 +279,7 @@ def main() -> int:
             runs = run_moves_batch([c for _, c in feasible], plants, moves,
                                    sensor=sim.sensor, seed=args.seed * 1000 + calls[0])
             for (i, _), metrics in zip(feasible, runs, strict=True):
-                costs[i] = move_cost(metrics, targets)
+                costs[i] = move_cost(metrics, targets, settle_weight=args.settle_weight)
         calls[0] += 1
         return costs
 
@@ -279,9 +295,12 @@ def main() -> int:
     def keep(state: dict[str, Any]) -> None:
         archive.load_state(state['reevaluation'])
 
+    x0 = (point_of(kind, base, space) if args.warm_file is None else point_of(
+        kind, ControllerConfig.from_params(load_params_yaml(args.warm_file)), space,
+        hold_share=None))
     res = optimize(fun_batch, space, method='cmaes', population=args.population,
-                   iterations=args.iterations, rng=args.seed, x0=point_of(kind, base, space),
-                   sigma0=0.25, evaluate_x0=True, reevaluate=1, callback=report,
+                   iterations=args.iterations, rng=args.seed, x0=x0,
+                   sigma0=args.sigma0, evaluate_x0=True, reevaluate=1, callback=report,
                    checkpoint=keep)
     print(f'{kind}: {res.message}; cost {res.fun:.4g}, {res.nfev} evaluations, '
           f'{time.perf_counter() - t0:.0f} s ({time.process_time() - cpu0:.0f} s CPU)')
@@ -305,7 +324,8 @@ def main() -> int:
           f'{min(m.phase_margin_deg for m in every):.1f} deg, DM '
           f'{min(m.delay_margin_s for m in every) * 1e3:.0f} ms')
     sub = run_moves(config, plants, moves, sensor=sim.sensor, seed=0)
-    print(f'tuning subset (noise seed 0): cost {move_cost(sub, targets):.4g}; '
+    sub_cost = move_cost(sub, targets, settle_weight=args.settle_weight)
+    print(f'tuning subset (noise seed 0): cost {sub_cost:.4g}; '
           f'{worst(sub, targets)}')
     print(json.dumps(best))
     print('controller:\n  ros__parameters:\n    controller_type: ' + kind)
