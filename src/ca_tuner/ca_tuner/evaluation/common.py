@@ -230,12 +230,11 @@ def run_configs(configs: dict[str, ControllerConfig], plants: Sequence[PlantPara
 
 
 def spread(values: Sequence[float]) -> dict[str, float]:
-    """``min``, ``median`` and ``max`` of ``values`` (``max`` is inf if any value is)."""
+    """``min``, ``median`` and ``max`` of ``values`` (an infinite value, e.g. a run that never
+    settled, counts as such: ``max`` is inf if any value is). No values, or a NaN among them (a
+    figure that is missing), make all three NaN: a spread over part of the runs would read as
+    one over all of them."""
     a = np.asarray(values, dtype=float)
-    fin = a[np.isfinite(a)]
-    if a.size and np.any(np.isinf(a)):
-        mx = math.inf
-    else:
-        mx = float(np.max(fin)) if fin.size else math.nan
-    return {'min': float(np.min(a)) if a.size else math.nan,
-            'median': float(np.median(a)) if a.size else math.nan, 'max': mx}
+    if a.size == 0 or bool(np.isnan(a).any()):
+        return {'min': math.nan, 'median': math.nan, 'max': math.nan}
+    return {'min': float(np.min(a)), 'median': float(np.median(a)), 'max': float(np.max(a))}

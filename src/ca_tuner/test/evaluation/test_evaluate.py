@@ -13,7 +13,7 @@ import pytest
 from ca_tuner.cli.evaluate import main
 from ca_tuner.cli.tune_offline import main as tune_main
 from ca_tuner.evaluation.analysis import disturbance_recovery
-from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, fmt, json_clean
+from ca_tuner.evaluation.common import PAPER_TABLE5, PRIMARY, fmt, json_clean, spread
 from ca_tuner.evaluation.common import to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
 from ca_tuner.evaluation.real_axis import run_real_axis
@@ -365,3 +365,13 @@ def test_evaluate_structure_comparison_follows_from_the_variation(
         row = (f'| {structure} | {fmt(cost["it2"], 4)} | {fmt(cost["t1"], 4)} | '
                f'{fmt(cost["pid"], 4)} | {fmt(rel, 3)} |')
         assert row in sec9
+
+
+def test_spread_counts_inf_and_refuses_to_hide_a_missing_figure() -> None:
+    """min/median/max of finite values; an unsettled run (inf) is the max; a NaN (a missing
+    figure) or no values give NaN for all three, not a spread over the other runs."""
+    assert spread([0.3, 0.1, 0.2]) == {'min': 0.1, 'median': 0.2, 'max': 0.3}
+    assert spread([0.1, math.inf, 0.2]) == {'min': 0.1, 'median': 0.2, 'max': math.inf}
+    for values in ([0.1, math.nan, 0.2], [math.nan, 0.1], []):
+        got = spread(values)
+        assert all(math.isnan(v) for v in got.values()), (values, got)
