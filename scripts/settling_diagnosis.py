@@ -34,10 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from ca_tuner.records import Trace
-from ca_tuner.scoring.closed_loop import simulate_closed_loop
 from ca_tuner.scoring.floor import settling_floor
 from ca_tuner.scoring.metrics import step_metrics
-from ca_tuner.scoring.moves import Move, move_plants, standard_moves
+from ca_tuner.scoring.moves import Move, move_loops, move_plants, standard_moves
 from ca_tuner.tuning.offline import load_params_yaml
 from it2flc_controller import CONTROLLER_TYPES, ControllerConfig
 from pneu_plant_sim.driver.preset import load_preset
@@ -119,6 +118,11 @@ def breakdown(config: ControllerConfig, move: Move, tr: Trace, y_true: np.ndarra
         zone_at_settle=ZONES[int(z[k_settle])])
 
 
+def is_big(move: Move) -> bool:
+    """A 100 mm step of the benchmark."""
+    return move.kind == 'step' and math.isclose(abs(move.size_m), STEP_M)
+
+
 def first_below(t: np.ndarray, e: np.ndarray, level: float) -> float:
     """First time [s] of ``|e| <= level`` (inf: never)."""
     hit = np.abs(e) <= level
@@ -130,16 +134,9 @@ def worst_run(config: ControllerConfig, plants: list[tuple[str, PlantParams]],
               ) -> tuple[tuple[Move, str, PlantParams, Trace, np.ndarray, float], np.ndarray]:
     """The 100 mm step and plant of the largest settling time (the benchmark's noise), and per
     run of every 100 mm step ``(first |e| <= 10 mm, first band entry, settling)`` [s]."""
-    seeds = np.random.SeedSequence(0).spawn(len(moves))
     best: tuple[Move, str, PlantParams, Trace, np.ndarray, float] | None = None
     phases: list[tuple[float, float, float]] = []
-    for move, ss in zip(moves, seeds, strict=True):
-        if move.kind != 'step' or not math.isclose(abs(move.size_m), STEP_M):
-            continue
-        res = simulate_closed_loop([config] * len(plants), [p for _, p in plants],
-                                   move.profile(), move.t_end_s,
-                                   initial_position=np.full(len(plants), move.start_m),
-                                   sensor=sensor, rng=np.random.default_rng(ss))
+    for move, res in move_loops(config, plants, moves, sensor=sensor, seed=0, select=is_big):
         for j, tr in enumerate(res.traces()):
             settle = step_metrics(tr.t_s, tr.setpoint_m, tr.position_m, tr.command_v,
                                   settle_band=BAND).settling_time_s

@@ -34,7 +34,7 @@ runs one move on every plant per task on a Dask cluster, with the same metrics, 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Literal
 
@@ -42,7 +42,7 @@ import numpy as np
 
 from ca_tuner.errors import TunerError
 from ca_tuner.records import Trace
-from ca_tuner.scoring.closed_loop import simulate_closed_loop
+from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.scoring.profile import Profile
 from it2flc_controller import ControllerConfig
@@ -50,8 +50,8 @@ from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.params import V_TABLE_MIN, PlantParams, corners
 from pneu_plant_sim.sensor import SensorModel
 
-__all__ = ['Move', 'MoveMetrics', 'MoveTargets', 'TargetResult', 'move_plants', 'run_moves',
-           'run_moves_batch', 'standard_moves', 'summarize']
+__all__ = ['Move', 'MoveMetrics', 'MoveTargets', 'TargetResult', 'move_loops', 'move_plants',
+           'run_moves', 'run_moves_batch', 'standard_moves', 'summarize']
 
 #: step sizes of the benchmark [m]
 STEP_SIZES_M = (0.002, 0.010, 0.050, 0.100, 0.200)
@@ -200,15 +200,59 @@ class _MoveJob:
     band_floor_m: float
 
 
-def _run_move(job: _MoveJob) -> list[list[MoveMetrics]]:
-    """The metrics of one move, per config on every plant (one batched closed loop)."""
+def _jobs(configs: Sequence[ControllerConfig], plants: Sequence[tuple[str, PlantParams]],
+          moves: Sequence[Move] | None, sensor: SensorModel | None, seed: int, dt_s: float,
+          window_s: float, band_floor_m: float) -> list[_MoveJob]:
+    """One job per move (default :func:`standard_moves` of the first plant), each with its
+    own noise stream spawned from ``seed`` in the order of the moves."""
+    if not plants:
+        msg = 'run_moves needs at least one plant'
+        raise TunerError(msg)
+    cfgs = tuple(configs)
+    if not cfgs:
+        msg = 'run_moves_batch needs at least one config'
+        raise TunerError(msg)
+    names = tuple(n for n, _ in plants)
+    plist = tuple(p for _, p in plants)
+    todo = standard_moves(plist[0]) if moves is None else list(moves)
+    for move in todo:
+        if move.t_end_s <= window_s:
+            msg = f'{move.name}: t_end_s={move.t_end_s!r} must exceed window_s={window_s!r}'
+            raise TunerError(msg)
+    seeds = np.random.SeedSequence(seed).spawn(len(todo))
+    return [_MoveJob(cfgs, names, plist, move, ss, sensor, dt_s, window_s, band_floor_m)
+            for move, ss in zip(todo, seeds, strict=True)]
+
+
+def _simulate(job: _MoveJob) -> ClosedLoopResult:
+    """The batched closed loop of one move: member ``i * P + j`` = config ``i`` on plant
+    ``j``."""
     move = job.move
     members = [c for c in job.configs for _ in job.plants]
     member_plants = [p for _ in job.configs for p in job.plants]
-    res = simulate_closed_loop(members, member_plants, move.profile(), move.t_end_s,
-                               job.dt_s, disturbance=move.disturbance(),
-                               initial_position=np.full(len(members), move.start_m),
-                               sensor=job.sensor, rng=np.random.default_rng(job.seed))
+    return simulate_closed_loop(members, member_plants, move.profile(), move.t_end_s,
+                                job.dt_s, disturbance=move.disturbance(),
+                                initial_position=np.full(len(members), move.start_m),
+                                sensor=job.sensor, rng=np.random.default_rng(job.seed))
+
+
+def move_loops(config: ControllerConfig, plants: Sequence[tuple[str, PlantParams]],
+               moves: Sequence[Move] | None = None, *, sensor: SensorModel | None = None,
+               seed: int = 0, dt_s: float = 1.0e-3,
+               select: Callable[[Move], bool] | None = None
+               ) -> Iterator[tuple[Move, ClosedLoopResult]]:
+    """The closed loop of each move (``select``-ed ones only) of ``config`` on every plant
+    (member ``j`` = plant ``j``), with the noise stream the move has in :func:`run_moves`:
+    the traces behind its metrics, for a closer look at a move. Arguments as there."""
+    for job in _jobs([config], plants, moves, sensor, seed, dt_s, 0.0, 0.0):
+        if select is None or select(job.move):
+            yield job.move, _simulate(job)
+
+
+def _run_move(job: _MoveJob) -> list[list[MoveMetrics]]:
+    """The metrics of one move, per config on every plant (one batched closed loop)."""
+    move = job.move
+    res = _simulate(job)
     out: list[list[MoveMetrics]] = [[] for _ in job.configs]
     for k, tr in enumerate(res.traces()):
         i, j = divmod(k, len(job.plants))
@@ -262,25 +306,9 @@ def run_moves_batch(configs: Sequence[ControllerConfig],
     drawn for the whole batch from the same seed, so a config's realization depends on its
     place in the batch (one config alone: exactly :func:`run_moves`). Arguments as there.
     """
-    if not plants:
-        msg = 'run_moves needs at least one plant'
-        raise TunerError(msg)
-    cfgs = tuple(configs)
-    if not cfgs:
-        msg = 'run_moves_batch needs at least one config'
-        raise TunerError(msg)
-    names = tuple(n for n, _ in plants)
-    plist = tuple(p for _, p in plants)
-    todo = standard_moves(plist[0]) if moves is None else list(moves)
-    for move in todo:
-        if move.t_end_s <= window_s:
-            msg = f'{move.name}: t_end_s={move.t_end_s!r} must exceed window_s={window_s!r}'
-            raise TunerError(msg)
-    seeds = np.random.SeedSequence(seed).spawn(len(todo))
-    jobs = [_MoveJob(cfgs, names, plist, move, ss, sensor, dt_s, window_s, band_floor_m)
-            for move, ss in zip(todo, seeds, strict=True)]
+    jobs = _jobs(configs, plants, moves, sensor, seed, dt_s, window_s, band_floor_m)
     run = map if mapper is None else mapper
-    out: list[list[MoveMetrics]] = [[] for _ in cfgs]
+    out: list[list[MoveMetrics]] = [[] for _ in configs]
     for per_move in run(_run_move, jobs):
         for i, per_config in enumerate(per_move):
             out[i].extend(per_config)
