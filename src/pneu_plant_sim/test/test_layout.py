@@ -9,8 +9,9 @@ PKG = Path(__file__).resolve().parents[1] / 'pneu_plant_sim'
 #: the layers, lowest first (package README, "Modules")
 ORDER = ['errors', 'flow', 'kernel_constants', 'params', 'model', 'disturbance', 'sensor',
          'kernels', 'integrate', 'linear', 'driver.delays', 'driver.episodes', 'driver.config',
-         'driver.watchdog', 'driver.commanders', 'driver.axis', 'driver.lockstep',
-         'driver.latency', 'driver.preset', 'driver.reports', 'driver', 'node', 'entry']
+         'driver.watchdog', 'driver.commanders', 'driver.axis', 'driver.fields', 'driver.lockstep',
+         'driver.latency', 'driver.preset', 'driver.reports', 'driver.loop', 'driver', 'node',
+         'entry']
 ROS_FREE = [m for m in ORDER if m not in ('node', 'entry')]
 
 
