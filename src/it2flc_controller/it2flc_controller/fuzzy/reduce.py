@@ -119,6 +119,21 @@ def _prepare(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.ArrayL
     return (take(fl, il), take(fu, il), take(zl, il), take(fl, iu), take(fu, iu), take(zu, iu))
 
 
+
+def _prepare_iterative(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.ArrayLike,
+                       z_upper: npt.ArrayLike, max_iter: int | None
+                       ) -> tuple[tuple[np.ndarray, ...], np.ndarray, int]:
+    """:func:`_prepare` for the iterative reductions (KM, EKM): the six arrays, the mask of
+    the evaluations with a firing rule (``alive``) and the iteration cap (``Q + 2`` unless
+    ``max_iter``). In dead evaluations the upper firings are set to 1, which keeps the
+    arithmetic finite (the callers give :func:`_finish` the upper firings with them at 0)."""
+    fl_l, fu_l, y_l, fl_r, fu_r, y_r = _prepare(f_lower, f_upper, z_lower, z_upper)
+    n_iter = fl_l.shape[-1] + 2 if max_iter is None else int(max_iter)
+    alive = cast(np.ndarray, (fu_l > 0.0).any(axis=-1))  # numpy types it bool | ndarray
+    fu_l = np.where(alive[..., None], fu_l, 1.0)
+    fu_r = np.where(alive[..., None], fu_r, 1.0)
+    return (fl_l, fu_l, y_l, fl_r, fu_r, y_r), alive, n_iter
+
 def _finish(zl: np.ndarray, zr: np.ndarray, fu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Apply the all-zero-firing convention (output 0)."""
     dead = ~(fu > 0.0).any(axis=-1)
@@ -304,13 +319,8 @@ def km_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.Array
     z_l, z_r : ndarray, shape (...)
         As in :func:`switch_reduce`.
     """
-    fl_l, fu_l, y_l, fl_r, fu_r, y_r = _prepare(f_lower, f_upper, z_lower, z_upper)
-    q = fl_l.shape[-1]
-    n_iter = q + 2 if max_iter is None else int(max_iter)
-    alive = cast(np.ndarray, (fu_l > 0.0).any(axis=-1))  # numpy types it bool | ndarray
-    # Dead evaluations: use all-upper weights of 1 to keep arithmetic finite; masked later.
-    fu_l = np.where(alive[..., None], fu_l, 1.0)
-    fu_r = np.where(alive[..., None], fu_r, 1.0)
+    (fl_l, fu_l, y_l, fl_r, fu_r, y_r), alive, n_iter = _prepare_iterative(
+        f_lower, f_upper, z_lower, z_upper, max_iter)
     out = []
     for fl, fu, y, left in ((fl_l, fu_l, y_l, True), (fl_r, fu_r, y_r, False)):
         k_min, k_max = _switch_bounds(fu)
@@ -347,12 +357,9 @@ def ekm_reduce(f_lower: npt.ArrayLike, f_upper: npt.ArrayLike, z_lower: npt.Arra
 
     Parameters and return as in :func:`km_reduce`.
     """
-    fl_l, fu_l, y_l, fl_r, fu_r, y_r = _prepare(f_lower, f_upper, z_lower, z_upper)
+    (fl_l, fu_l, y_l, fl_r, fu_r, y_r), alive, n_iter = _prepare_iterative(
+        f_lower, f_upper, z_lower, z_upper, max_iter)
     q = fl_l.shape[-1]
-    n_iter = q + 2 if max_iter is None else int(max_iter)
-    alive = cast(np.ndarray, (fu_l > 0.0).any(axis=-1))  # numpy types it bool | ndarray
-    fu_l = np.where(alive[..., None], fu_l, 1.0)
-    fu_r = np.where(alive[..., None], fu_r, 1.0)
     pos = np.arange(q)
     lead = fl_l.shape[:-1]
     out = []
