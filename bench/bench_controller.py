@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
+import timeit
 from collections.abc import Callable
 
 import numpy as np
@@ -93,13 +93,8 @@ class NaiveController:
 
 # --- timing helpers ------------------------------------------------------------------------
 def best_time(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time of ``repeat`` calls [s]."""
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    """Best wall time of ``repeat`` calls [s] (``timeit.repeat``, one call each)."""
+    return min(timeit.repeat(fn, number=1, repeat=repeat))
 
 
 def scalar_us(make: Callable[[], object], n: int, repeat: int) -> float:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+import timeit
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -37,13 +38,8 @@ def square_wave(n_periods: int, amplitude: float = 1.0, half: int = 100) -> np.n
 
 
 def best_of(fn, repeat: int = 3) -> float:
-    """Smallest wall time [s] of ``repeat`` calls."""
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    """Smallest wall time [s] of ``repeat`` calls (``timeit.repeat``, one call each)."""
+    return min(timeit.repeat(fn, number=1, repeat=repeat))
 
 
 def run_stepper(p: PlantParams, u: np.ndarray) -> None:
