@@ -20,7 +20,7 @@ test-stress: setup
 demo: setup
 	@bash scripts/run.sh demo $(ARGS)
 
-# the evaluation report with the full budgets into out/evaluation (about 12 min on 2 cores at load 2-4)
+# the evaluation report with the full budgets into out/evaluation (about 21 min on 2 cores at load 2-3)
 evaluate: setup
 	@bash scripts/run.sh evaluate $(ARGS)
 

@@ -11,7 +11,7 @@
    report (``report.md`` + PNG) into the output folder it prints (default ``out/demo``).
 5. Runs the small-budget evaluation (``evaluate --quick``: the paper's experiments, baselines,
    corners, the plant's physical limit) into ``out/demo/evaluation``; ``--full-evaluate`` runs
-   the full budgets instead (as ``make evaluate``; about 12 minutes on 2 cores),
+   the full budgets instead (as ``make evaluate``; about 21 minutes on 2 cores),
    ``--no-evaluate`` skips it.
 
 The whole demo takes well under 3 minutes once the workspace is set up; it prints a line per
@@ -72,7 +72,7 @@ def main() -> int:
     ap.add_argument('--iterations', type=int, default=50, help='CA generations (Table 3: 50)')
     ap.add_argument('--no-evaluate', action='store_true', help='skip the evaluation report')
     ap.add_argument('--full-evaluate', action='store_true',
-                    help='the full-budget evaluation (as make evaluate; about 12 minutes)')
+                    help='the full-budget evaluation (as make evaluate; about 21 minutes)')
     ap.add_argument('--quick-evaluate', action='store_true',
                     help='the small-budget evaluation (the default; kept for old scripts)')
     args = ap.parse_args()
@@ -193,7 +193,7 @@ def main() -> int:
         print(f'[demo] evaluation: {out / "evaluation" / "report.md"}')
     print(f'[demo] output folder: {out}  ({time.monotonic() - demo_start:.0f} s)')
     if not args.full_evaluate:
-        print('[demo] the full evaluation (the paper-sized budgets, about 12 minutes on 2 cores): '
+        print('[demo] the full evaluation (the paper-sized budgets, about 21 minutes on 2 cores): '
               'make evaluate  (or: evaluate --out out/evaluation)')
     return 0
 

@@ -1,6 +1,13 @@
-"""``evaluate --out DIR [--quick] [--seed N] [--margins] [--from-tuning DIR ...]``: the paper's
-experiments on our plant, one report (:mod:`ca_tuner.evaluation.report` describes its sections
-and files).
+"""``evaluate --out DIR [--quick] [--seed N] [--margins | --no-margins] [--from-tuning DIR ...]``:
+the paper's experiments on our plant, one report (:mod:`ca_tuner.evaluation.report` describes its
+sections and files).
+
+Margin constraints (phase margin >= 35 deg, gain margin >= 6 dB, delay margin >= 3 ms at the
+nominal plant and the 32 corners, nominal phase margin >= 45 deg) are in the tuning cost of every
+robust-tuned slot and every slot with pressure feedback by default; the paper structure's
+nominal slots, the paper's own tuning, are tuned without them. ``--margins`` puts them on every
+slot (as before the default changed; it then meant "on" against "off"), ``--no-margins`` on none
+(the earlier default).
 
 Exit codes: 0 success, 2 bad arguments (a one-line message, no traceback).
 """
@@ -32,10 +39,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help='use the gains of tune_offline output folders instead of tuning '
                         'those slots (controller type, structure (k_pf among the variables) '
                         'and mode (nominal/worst) are read from tuning.json)')
-    p.add_argument('--margins', action='store_true',
-                   help='tune with the margin constraints in the cost (phase margin >= 35 deg, '
-                        'gain margin >= 6 dB, delay margin >= 3 ms at the nominal plant and '
-                        'the 32 corners, nominal phase margin >= 45 deg)')
+    m = p.add_mutually_exclusive_group()
+    m.add_argument('--margins', dest='margins', action='store_const', const='all',
+                   default='except_paper_nominal',
+                   help='tune every slot with the margin constraints in the cost (phase margin '
+                        '>= 35 deg, gain margin >= 6 dB, delay margin >= 3 ms at the nominal '
+                        'plant and the 32 corners, nominal phase margin >= 45 deg); default: '
+                        'every slot but the paper structure\'s nominal ones')
+    m.add_argument('--no-margins', dest='margins', action='store_const', const='none',
+                   help='tune no slot with the margin constraints (the default before)')
     p.add_argument('--no-progress', action='store_true', help='no progress lines on stderr')
     return p
 

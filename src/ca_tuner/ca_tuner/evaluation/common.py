@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ca_tuner.errors import TunerError
 from ca_tuner.jsonio import json_safe
 from ca_tuner.records import StepMetrics
 from ca_tuner.scoring.closed_loop import ClosedLoopResult, simulate_closed_loop
@@ -26,10 +27,11 @@ from pneu_plant_sim.disturbance import Disturbance
 from pneu_plant_sim.params import PlantParams, corners
 
 __all__ = ['Array', 'BB_SWITCHES', 'Budget', 'COLORS', 'CONTROLLER_TYPES', 'DISTURBANCE_FRACTION',
-           'LABELS', 'PAPER_TABLE5', 'PRIMARY', 'PRIMARY_MODE', 'REPORT_VERSION', 'STEP_SIZES_M',
-           'STRUCTURES', 'STRUCT_LABELS', 'TUNING_MODES', 'cost_weights', 'fmt', 'json_clean',
-           'member_cost', 'metrics_of', 'robust_plants', 'run_configs', 'short_label', 'slot_key',
-           'slot_label', 'slot_variables', 'spread', 'to_float']
+           'LABELS', 'MARGIN_SLOTS', 'PAPER_TABLE5', 'PRIMARY', 'PRIMARY_MODE', 'REPORT_VERSION',
+           'STEP_SIZES_M', 'STRUCTURES', 'STRUCT_LABELS', 'TUNING_MODES', 'cost_weights', 'fmt',
+           'json_clean', 'margin_constrained', 'margin_slots', 'member_cost', 'metrics_of',
+           'robust_plants', 'run_configs', 'short_label', 'slot_key', 'slot_label',
+           'slot_variables', 'spread', 'to_float']
 
 Array = NDArray[np.float64]
 
@@ -47,6 +49,12 @@ STEP_SIZES_M = (0.05, 0.1, 0.2)
 DISTURBANCE_FRACTION = 0.15
 #: Switching-time counts of the bang-bang searches (section 8).
 BB_SWITCHES = (2, 3, 4)
+#: Which slots are tuned with the margin constraints (``MarginLimits()`` in the cost):
+#: ``'except_paper_nominal'`` (the default) every robust-tuned slot and every slot with pressure
+#: feedback, all but the paper structure's nominal-tuned slots, which reproduce the paper's own
+#: tuning (nominal plant, no margin constraint); ``'all'`` (``evaluate --margins``);
+#: ``'none'`` (``evaluate --no-margins``).
+MARGIN_SLOTS = ('except_paper_nominal', 'all', 'none')
 
 #: Paper Table 5 as published (the IT1-FLC rise time and the QFT overshoot are not given).
 PAPER_TABLE5: dict[str, dict[str, Any]] = {
@@ -190,6 +198,34 @@ def slot_variables(ctype: str, structure: str) -> list[str]:
     if structure == 'pfi':
         names.append('Ki')
     return names
+
+
+def margin_slots(margins: bool | str) -> str:
+    """The :data:`MARGIN_SLOTS` name of ``margins``: a name itself, or a bool (``True``: ``'all'``,
+    ``False``: ``'none'``, as the boolean ``margins`` of earlier versions meant).
+
+    Raises
+    ------
+    TunerError
+        ``margins`` is neither a bool nor one of :data:`MARGIN_SLOTS`.
+    """
+    if isinstance(margins, bool):
+        return 'all' if margins else 'none'
+    if margins not in MARGIN_SLOTS:
+        msg = f'margins={margins!r} is not a bool or one of {MARGIN_SLOTS!r}'
+        raise TunerError(msg)
+    return margins
+
+
+def margin_constrained(structure: str, mode: str, slots: str = MARGIN_SLOTS[0]) -> bool:
+    """Whether the slot of ``structure`` and ``mode`` is tuned with the margin constraints under
+    the choice ``slots`` (one of :data:`MARGIN_SLOTS`; else :class:`TunerError`)."""
+    slots = margin_slots(slots)
+    if slots == 'all':
+        return True
+    if slots == 'none':
+        return False
+    return not (structure == 'paper' and mode == 'nominal')
 
 
 def robust_plants(n: int) -> list[tuple[str, PlantParams]]:

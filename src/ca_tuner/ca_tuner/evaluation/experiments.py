@@ -285,9 +285,13 @@ def run_variation(configs: dict[str, ControllerConfig], budget: Budget, seed: in
     return rec, (res, keys, n_pl)
 
 
-def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams) -> dict[str, Any]:
-    """Section 9: linearized loop at nominal, and the smallest gain, phase and delay margins
-    over the corners (:func:`ca_tuner.scoring.margins.margins_at_plants`)."""
+def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams,
+               limits: MarginLimits | None = None) -> dict[str, Any]:
+    """Section 9: linearized loop at nominal, the smallest gain, phase and delay margins over
+    the corners (:func:`ca_tuner.scoring.margins.margins_at_plants`) and, per slot,
+    ``margin_failures``: what of ``limits`` (default ``MarginLimits()``) its margins at the
+    nominal plant and the corners miss (:meth:`MarginLimits.failures`; empty: all met)."""
+    lim = MarginLimits() if limits is None else limits
     op = operating_point(nominal)
     out: dict[str, Any] = {'plant_poles_rad_s': [[float(p.real), float(p.imag)]
                                                  for p in poles(nominal, op)],
@@ -296,13 +300,16 @@ def run_linear(configs: dict[str, ControllerConfig], nominal: PlantParams) -> di
     cs = corners()
     for key, cfg in configs.items():
         rec = linear_record(cfg, nominal)
-        at = [m for _, m in margins_at_plants(cfg, cs)]
+        named = margins_at_plants(cfg, [('nominal', nominal), *cs])
+        at = [m for _, m in named[1:]]
         rec['corners_min_gain_margin'] = float(min(10.0 ** (m.gain_margin_db / 20.0)
                                                    for m in at))
         rec['corners_min_phase_margin_deg'] = float(min(m.phase_margin_deg for m in at))
         rec['corners_min_delay_margin_s'] = float(min(m.delay_margin_s for m in at))
         rec['corners_unstable'] = sum(not m.closed_loop_stable for m in at)
+        rec['margin_failures'] = lim.failures(named)
         out['controllers'][key] = rec
+    out['margin_limits'] = lim.to_dict()
     return out
 
 

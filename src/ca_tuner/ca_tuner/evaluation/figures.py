@@ -227,6 +227,10 @@ def write_figures(out: Path, rep: dict[str, Any], order: list[str],
         ax.plot([pm], [min(float(ts), 3.0)], ls='none', marker=markers.get(structure, 'x'),
                 ms=7, color=COLORS[ctype], mfc=COLORS[ctype] if filled else 'none',
                 label=short_label(key) if filled else None)
+    ml = rep['linear'].get('margin_limits')
+    if ml:
+        ax.axvline(ml['min_phase_margin_deg'], color='k', lw=0.8, ls='--',
+                   label=f'limit {ml["min_phase_margin_deg"]:g} deg')
     ax.set_xlabel('smallest phase margin over the 32 corners [deg]')
     ax.set_ylabel('worst 2 % settling, 0.1 m step [s] (3 = never)')
     ax.set_title('the price of robustness (filled: robust-tuned, open: nominal-tuned)')

@@ -41,10 +41,51 @@ def _structure_comparison(rep: dict[str, Any], order: Sequence[str]) -> str:
                      fmt(rel, 3)])
     if not rows:
         return ''
-    return ('**Structure for structure** (robust-tuned, the same cost and budget for each): '
-            'worst-corner cost [m^2 s] and IT2 against the better of T1 and PID (negative: '
-            'IT2 is better).\n\n'
+    robust = [k for k in order if k.endswith('_worst')]
+    constrained = set(_constrained(rep)) & set(robust)
+    how = ('all tuned with the margin constraints' if constrained == set(robust)
+           else 'none tuned with the margin constraints' if not constrained
+           else 'tuned with the margin constraints: '
+                + ', '.join(f'`{k}`' for k in robust if k in constrained))
+    return ('**Structure for structure** (robust-tuned, the same cost and budget for each; '
+            f'{how}): worst-corner cost [m^2 s] and IT2 against the better of T1 and PID '
+            '(negative: IT2 is better).\n\n'
             + _table(['structure', 'IT2', 'T1', 'PID', 'IT2 vs best other [%]'], rows))
+
+
+def _constrained(rep: dict[str, Any]) -> list[str]:
+    """The slots tuned with the margin constraints in their cost (report order)."""
+    return list(rep['cost'].get('margin_constrained', []))
+
+
+def _margin_text(rep: dict[str, Any], order: Sequence[str]) -> str:
+    """Section 2's paragraph on the margin constraints: the limits and which slots had them."""
+    ml = rep['cost'].get('margin_limits')
+    con = _constrained(rep)
+    if not ml or not con:
+        why = ('(`--no-margins`)' if rep['cost'].get('margin_slots') == 'none'
+               else '(the slots to constrain were loaded with `--from-tuning`)')
+        return (f'**Margin constraints off** {why}: no tuning cost of this run carries them '
+                '(section 9 shows the margins reached and what each slot misses).\n')
+    free = [k for k in order if k not in con]
+    which = {'all': 'every slot (`--margins`)',
+             'except_paper_nominal': 'every robust-tuned slot and every slot with pressure '
+                                     'feedback (the default)'}.get(
+        rep['cost'].get('margin_slots', ''), 'the slots listed')
+    text = (f'**Margin constraints** in the tuning cost of {len(con)} of {len(order)} slots, '
+            f'{which}: a penalty unless the small-signal loop has phase margin >= '
+            f'{ml["min_phase_margin_deg"]:g} deg, gain margin >= {ml["min_gain_margin_db"]:g} '
+            f'dB and delay margin >= {ml["min_delay_margin_s"] * 1e3:g} ms at the nominal '
+            f'plant and all 32 corners, and >= {ml["min_nominal_phase_margin_deg"]:g} deg of '
+            'phase margin at the nominal plant (section 9 shows the margins reached and what '
+            'each slot misses). Constrained: ' + ', '.join(f'`{k}`' for k in con) + '.')
+    if free:
+        text += ' Without the constraints: ' + ', '.join(f'`{k}`' for k in free)
+        if all(k.endswith('_paper_nominal') for k in free):
+            text += (' (the paper\'s own tuning reproduced: its structure on the nominal '
+                     'plant, no margin constraint)')
+        text += '. `--margins` constrains every slot, `--no-margins` none.'
+    return text + '\n'
 
 
 def _bb_horizon_s(lim: dict[str, Any]) -> float:
@@ -128,18 +169,10 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
         'structure), + k_pf (pressure feedback, `pf`), + k_pf and Ki (pressure feedback and '
         'integral action, `pfi`: the fuzzy types with the PID\'s integral path). Bounds: '
         '`tune_offline.DEFAULT_BOUNDS` and `TYPE_BOUNDS`.\n')
-    ml = rep['cost'].get('margin_limits')
-    if ml:
-        add(f'**Margin constraints on** (`--margins`): every tuning cost adds a penalty unless '
-            f'the small-signal loop has phase margin >= {ml["min_phase_margin_deg"]:g} deg, '
-            f'gain margin >= {ml["min_gain_margin_db"]:g} dB and delay margin >= '
-            f'{ml["min_delay_margin_s"] * 1e3:g} ms at the nominal plant and all 32 corners, '
-            f'and >= {ml["min_nominal_phase_margin_deg"]:g} deg of phase margin at the nominal '
-            'plant (section 9 shows the margins reached).\n')
-    else:
-        add('Margin constraints off (`evaluate --margins` tunes with them).\n')
+    add(_margin_text(rep, order))
     add('![convergence](convergence.png)\n')
     rows = []
+    con = set(_constrained(rep))
     for key in order:
         t = rep['tuning'][key]
         x = t['x']
@@ -147,9 +180,10 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
                      fmt(x.get('Ka'), 4), fmt(x.get('Ki'), 4) if 'Ki' in x else '-',
                      fmt(x.get('k_pf'), 4) if 'k_pf' in x else '0', fmt(t['cost_m2s'], 4),
                      str(t['nfev']), fmt(t['wall_s'], 3),
-                     'this run' if t['source'] == 'tuned in this run' else 'loaded'])
+                     'this run' if t['source'] == 'tuned in this run' else 'loaded',
+                     'yes' if key in con else 'no'])
     add(_table(['controller', 'Kp [1/m]', 'Kd [s/m]', 'Ka [V]', 'Ki [1/(m s)]', 'k_pf [V/N]',
-                'cost [m^2 s]', 'evals', 'wall [s]', 'source'], rows))
+                'cost [m^2 s]', 'evals', 'wall [s]', 'source', 'margin constraints'], rows))
     add('Paper Table 4: Kp = 3.999, Kd = 0.629, Ka = 6.899 in its own (unstated) scaling; ours '
         'scale e and de onto the universe [-1, 1] (controller README), so the numbers are not '
         'comparable one to one.\n')
@@ -238,13 +272,26 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
     add('(Box plot: a run that has not settled is drawn at the run length. *failed*: end stop, '
         'divergence or a limit cycle larger than half the step.)\n')
     beaten = [k for k, v2 in v['robust_beaten_by_nominal'].items() if v2]
-    if beaten:
-        add('**Tuner shortfall**: the robust tuning of ' + ', '.join(f'`{k}`' for k in beaten)
+    con = set(_constrained(rep))
+
+    def nominal_of(key: str) -> str:
+        return key.rsplit('_', 1)[0] + '_nominal'
+
+    unlike = [k for k in beaten if k in con and nominal_of(k) not in con]
+    alike = [k for k in beaten if k not in unlike]
+    if alike:
+        add('**Tuner shortfall**: the robust tuning of ' + ', '.join(f'`{k}`' for k in alike)
             + ' ended with a higher worst-corner cost than the nominal-tuned controller of the '
             'same type and structure (which is in its initial population): the worst-case '
             'landscape defeated the CA within this budget (ca_tuner README, CA "Known weakness"'
             '), or the evaluation run (longer) differs from the tuning run.\n')
-    else:
+    if unlike:
+        add('**Not like for like**: ' + ', '.join(f'`{k}`' for k in unlike)
+            + ' (tuned with the margin constraints) has a higher worst-corner cost than its '
+            'nominal-tuned counterpart, which was tuned without them: the counterpart\'s gains '
+            'are in the robust run\'s initial population but carry the margin penalty there '
+            'if they miss a limit (section 9).\n')
+    if not beaten:
         add('Every robust tuning has a worst-corner cost at most that of its nominal-tuned '
             'counterpart.\n')
 
@@ -325,10 +372,33 @@ def markdown_report(rep: dict[str, Any], order: list[str]) -> str:
                           else c['corners_min_gain_margin']),
                      fmt(c['corners_min_phase_margin_deg']),
                      fmt(c.get('corners_min_delay_margin_s'), scale=1e3),
-                     str(c['corners_unstable'])])
+                     str(c['corners_unstable']),
+                     ('yes' if key in con else 'no') + ' / '
+                     + ('met' if not c.get('margin_failures') else 'MISSED')])
     add(_table(['controller', 'du/de [V/m]', 'du/dde [V s/m]', 'GM [dB]', 'PM [deg]',
                 'DM [ms]', 'w_gc [rad/s]', 'slowest CL pole', 'stable', 'corners min GM [dB]',
-                'corners min PM [deg]', 'corners min DM [ms]', 'corners unstable'], rows))
+                'corners min PM [deg]', 'corners min DM [ms]', 'corners unstable',
+                'constrained / limits'], rows))
+    lm = lin.get('margin_limits')
+    if lm:
+        add(f'*Limits* (`MarginLimits()`, judged for every slot whether tuned with them or '
+            f'not): PM >= {lm["min_phase_margin_deg"]:g} deg, GM >= '
+            f'{lm["min_gain_margin_db"]:g} dB, DM >= {lm["min_delay_margin_s"] * 1e3:g} ms at '
+            f'the nominal plant and every corner, nominal PM >= '
+            f'{lm["min_nominal_phase_margin_deg"]:g} deg.\n')
+        missed = [k for k in order if lin['controllers'][k].get('margin_failures')]
+        bad = [k for k in missed if k in con]
+        if bad:
+            add('**Constraint not met**: ' + '; '.join(
+                f'`{k}`: ' + ', '.join(lin['controllers'][k]['margin_failures']) for k in bad)
+                + ' (the tuner found no feasible gains within its budget).\n')
+        elif con:
+            add('Every slot tuned with the margin constraints meets them.\n')
+        free = [k for k in missed if k not in con]
+        if free:
+            add('Unconstrained slots that miss a limit: ' + '; '.join(
+                f'`{k}`: ' + ', '.join(lin['controllers'][k]['margin_failures'])
+                for k in free) + '.\n')
     add('![bode](bode.png)\n\n![surface](surface.png)\n')
     add('**The price of robustness**: the smallest phase margin over the 32 corners against '
         'the worst 2 % settling time of the 0.1 m step over them (section 6), one point per '

@@ -1,6 +1,7 @@
 """The ``evaluate`` run: the paper's experiments (section 3, Figs 6-13, Table 5), one report.
 
-``evaluate --out DIR [--quick] [--seed N] [--from-tuning DIR ...]`` runs on the nonlinear plant
+``evaluate --out DIR [--quick] [--seed N] [--margins | --no-margins] [--from-tuning DIR ...]``
+runs on the nonlinear plant
 core (no ROS) and writes ``DIR/report.md`` (with PNG figures), ``DIR/report.json`` (every
 number, stable keys, units in the key names) and the recorded traces ``DIR/data/*.npz`` from
 which the report's figures and step metrics were computed.
@@ -11,7 +12,12 @@ Sections (doc/tuning.md, section 'Evaluation'):
 2. tuning (Fig 7, Table 4): the IT2-FLC, the T1-FLC and a PID, each in the paper's structure
    (``k_pf = 0``) and with pressure feedback (``k_pf`` a decision variable), each tuned by the
    cultural algorithm on the same cost, on the nominal plant and robustly (worst over Table 1
-   corners); the robust ones are the report's primary controllers;
+   corners); the robust ones are the report's primary controllers. By default every robust
+   slot and every slot with pressure feedback is tuned with the margin constraints
+   (``MarginLimits()`` in the cost: phase margin >= 35 deg, gain margin >= 6 dB, delay margin
+   >= 3 ms at the nominal plant and every corner, nominal phase margin >= 45 deg); the paper
+   structure's nominal slots are tuned as the paper tuned them, without
+   (:data:`~ca_tuner.evaluation.common.MARGIN_SLOTS`);
 3. step responses 0.1 m (and 0.05, 0.2 m) from mid-stroke: position and control action;
 4. tracking of an S-curve and a sine: RMS and peak error;
 5. load-force step (15 % of the static force range ``A (Ps - Patm)``): recovery time and
@@ -19,7 +25,8 @@ Sections (doc/tuning.md, section 'Evaluation'):
 6. parameter variation: all 32 corners and seeded random samples, spread of every metric;
 7. Table 5 side by side with the paper's published figures;
 8. the physical limit: minimum-time zero-overshoot bang-bang move of the same step;
-9. linear analysis: poles, gain and phase margins of the linearized loops;
+9. linear analysis: poles, gain, phase and delay margins of the linearized loops, and what
+   of the margin limits each slot misses;
 10. the real axis: the move benchmark on the paper's plant and on the ``realistic_32mm``
     preset (:mod:`~ca_tuner.evaluation.real_axis`).
 
@@ -61,6 +68,8 @@ from ca_tuner.evaluation.common import (
     Budget,
     cost_weights,
     json_clean,
+    margin_constrained,
+    margin_slots,
     member_cost,
     metrics_of,
     run_configs,
@@ -93,7 +102,8 @@ __all__ = ['run_evaluation']
 # ---------------------------------------------------------------------------- the run
 def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                    from_tuning: Sequence[str | Path] = (), progress: bool = True,
-                   command: Sequence[str] = ('evaluate',), margins: bool = False) -> None:
+                   command: Sequence[str] = ('evaluate',),
+                   margins: bool | str = 'except_paper_nominal') -> None:
     """Run every section and write ``out/report.md``, ``out/report.json``, ``out/data``.
 
     Parameters
@@ -110,16 +120,21 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
         Progress lines on stderr.
     command : sequence of str
         The command line recorded in the report.
-    margins : bool
-        Tune every slot with the margin constraints ``MarginLimits()`` in its cost (gain,
-        phase and delay margins at the nominal plant and the 32 corners; doc/tuning.md,
-        'Margins and margin constraints'). Slots read with ``from_tuning`` keep their gains.
+    margins : bool or str
+        Which slots are tuned with the margin constraints ``MarginLimits()`` in their cost
+        (gain, phase and delay margins at the nominal plant and the 32 corners; doc/tuning.md,
+        'Margins and margin constraints'), one of
+        :data:`~ca_tuner.evaluation.common.MARGIN_SLOTS`: ``'except_paper_nominal'`` (default:
+        every slot but the paper structure's nominal ones), ``'all'`` (or ``True``), ``'none'``
+        (or ``False``). Slots read with ``from_tuning`` keep their gains.
 
     Raises
     ------
     TunerError
-        ``out`` cannot be created or a ``from_tuning`` folder is unusable.
+        ``out`` cannot be created, a ``from_tuning`` folder is unusable or ``margins`` is not
+        one of the choices.
     """
+    slots = margin_slots(margins)
     t_start = time.perf_counter()
     try:
         (out / 'data').mkdir(parents=True, exist_ok=True)
@@ -133,7 +148,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
 
     budget = Budget.quick() if quick else Budget.full()
     weights = cost_weights()
-    limits = MarginLimits() if margins else None
+    limits = MarginLimits()
     loaded = [load_tuning(Path(d)) for d in from_tuning]
     walls: dict[str, float] = {}
     rep: dict[str, Any] = {
@@ -148,7 +163,8 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                           'w_sse sse/|S|) [m^2 s] (ca_tuner.scoring.cost.trajectory_cost), '
                           '0.1 m step at t = 0 from each plant\'s x_init',
             'tuning_run_s': budget.tune_t_end_s, 'evaluation_run_s': budget.step_t_end_s,
-            'margin_limits': None if limits is None else limits.to_dict()},
+            'margin_limits': None if slots == 'none' else limits.to_dict(),
+            'margin_slots': slots},
         'primary_mode': PRIMARY_MODE, 'primary_controller': PRIMARY,
     }
     nominal = PlantParams.nominal()
@@ -176,11 +192,16 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
                     if mode != 'nominal' and slot_key(ctype, structure, 'nominal') in tuned:
                         warm = tuned[slot_key(ctype, structure, 'nominal')].config
                     tuned[key] = tune_slot(ctype, structure, mode, budget, seed + k, weights,
-                                           log, warm, limits)
+                                           log, warm,
+                                           limits if margin_constrained(structure, mode, slots)
+                                           else None)
     order = [slot_key(c, s, m) for m in TUNING_MODES for s in STRUCTURES for c in CONTROLLER_TYPES]
     configs = {key: tuned[key].config for key in order}
     rep['controllers'] = order
     rep['tuning'] = {key: tuned[key].record for key in order}
+    # the slots whose tuning cost carried the margin limits (loaded slots: their own cost)
+    rep['cost']['margin_constrained'] = [key for key in order
+                                         if tuned[key].record.get('margin_limits') is not None]
     for key in order:
         write_params_yaml(out / 'data' / f'{key}.yaml', configs[key],
                           comment=f'evaluate: {slot_label(key)}')
@@ -261,7 +282,7 @@ def run_evaluation(out: Path, *, quick: bool = False, seed: int = 0,
 
     # 9 ----------------------------------------------------------------- linear
     t0 = time.perf_counter()
-    rep['linear'] = run_linear(configs, nominal)
+    rep['linear'] = run_linear(configs, nominal, limits)
     walls['linear'] = time.perf_counter() - t0
 
     # 10 -------------------------------------------------------------- real axis

@@ -18,7 +18,12 @@ from ca_tuner.evaluation.common import to_float as _num
 from ca_tuner.evaluation.experiments import load_tuning as _load_tuning
 from ca_tuner.evaluation.real_axis import run_real_axis
 from ca_tuner.scoring.floor import _bb_voltage
-from ca_tuner.scoring.margins import linearize_controller, loop_tf
+from ca_tuner.scoring.margins import (
+    MarginLimits,
+    linearize_controller,
+    loop_tf,
+    margins_at_plants,
+)
 from ca_tuner.scoring.metrics import step_metrics, tracking_metrics
 from ca_tuner.scoring.moves import LOAD_SHARE
 from it2flc_controller import ControllerConfig
@@ -207,6 +212,7 @@ def test_evaluate_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFix
                                        ) -> None:
     """No --out, or an unreadable --from-tuning folder: exit code 2 and one message."""
     assert main(['--quick']) == 2
+    assert main(['--out', str(tmp_path / 'o'), '--quick', '--margins', '--no-margins']) == 2
     missing = tmp_path / 'nope'
     assert main(['--out', str(tmp_path / 'o'), '--quick', '--from-tuning', str(missing)]) == 2
     assert 'not a readable tune_offline tuning.json' in capsys.readouterr().err
@@ -281,24 +287,83 @@ def test_evaluate_real_axis_follows_from_the_move_benchmark(
         assert list(mine['settling_by_size_s']) == ['100']
 
 
-def test_evaluate_margins_option_tunes_with_the_margin_constraints(
-        tmp_path: Path, report: tuple[Path, dict[str, Any]]) -> None:
-    """--margins: the cost record and every tuned slot carry the limits, the report says so;
-    without it (the shared report) there are none."""
-    _, plain = report
-    assert plain['cost']['margin_limits'] is None
-    assert all(plain['tuning'][k]['margin_limits'] is None for k in plain['controllers'])
-    out = tmp_path / 'm'
-    assert main(['--out', str(out), '--quick', '--seed', '3', '--no-progress',
-                 '--margins']) == 0
-    rep = json.loads((out / 'report.json').read_text(encoding='utf-8'))
-    limits = rep['cost']['margin_limits']
+def _margin_failures(rep: dict[str, Any], key: str) -> list[str]:
+    """What of ``MarginLimits()`` the slot's gains miss at the nominal plant and the 32 corners,
+    recomputed from its config in the report (not from the report's section 9)."""
+    cfg = ControllerConfig.from_params(rep['tuning'][key]['config'])
+    return MarginLimits().failures(margins_at_plants(cfg))
+
+
+def test_evaluate_default_constrains_robust_and_pressure_feedback_slots(
+        report: tuple[Path, dict[str, Any]]) -> None:
+    """By default every robust slot and every pf/pfi slot is tuned with ``MarginLimits()`` in
+    its cost and its gains meet them at the nominal plant and all 32 corners; only the paper
+    structure's nominal slots (the paper's own tuning) are tuned without. The report says so."""
+    out, rep = report
+    limits = MarginLimits()
+    keys = rep['controllers']
+    expected = [k for k in keys if not k.endswith('_paper_nominal')]
+    assert len(expected) == 15
+    assert rep['cost']['margin_slots'] == 'except_paper_nominal'
+    assert rep['cost']['margin_limits'] == limits.to_dict()
+    assert rep['cost']['margin_constrained'] == expected
+    for k in keys:
+        assert rep['tuning'][k]['margin_limits'] == (limits.to_dict() if k in expected
+                                                     else None), k
+    for k in expected:
+        assert _margin_failures(rep, k) == [], k
+        assert rep['linear']['controllers'][k]['margin_failures'] == [], k
+        # feasible gains: the best cost carries no penalty (any penalty is >= the weight)
+        assert rep['tuning'][k]['cost_m2s'] < limits.weight, k
+    md = (out / 'report.md').read_text(encoding='utf-8')
+    sec2 = _md_section(md, '## 2.')
+    assert f'**Margin constraints** in the tuning cost of 15 of {len(keys)} slots' in sec2
+    assert ('Without the constraints: `it2_paper_nominal`, `t1_paper_nominal`, '
+            '`pid_paper_nominal`') in sec2
+    for k in keys:
+        row = next(line for line in sec2.splitlines() if line.startswith(f'| `{k}` |'))
+        assert row.endswith('| yes |' if k in expected else '| no |'), row
+    sec9 = _md_section(md, '## 9.')
+    assert 'Every slot tuned with the margin constraints meets them.' in sec9
+    assert 'all tuned with the margin constraints' in sec9
+
+
+def test_evaluate_margins_options_all_and_none(tmp_path: Path,
+                                              report: tuple[Path, dict[str, Any]]) -> None:
+    """``--margins``: every slot tuned with the limits, each meeting them; ``--no-margins``: no
+    limits anywhere (the earlier default), the paper structure's nominal slots tuned exactly as
+    by default, and some slot that the default constrains misses a limit without them (so the
+    check of the default run can fail)."""
+    _, default = report
+    limits = MarginLimits().to_dict()
+    runs = {}
+    for flag in ('--margins', '--no-margins'):
+        out = tmp_path / flag.strip('-')
+        assert main(['--out', str(out), '--quick', '--seed', '3', '--no-progress', flag]) == 0
+        runs[flag] = (json.loads((out / 'report.json').read_text(encoding='utf-8')),
+                      (out / 'report.md').read_text(encoding='utf-8'))
+    rep, md = runs['--margins']
+    keys = rep['controllers']
+    assert rep['cost']['margin_slots'] == 'all' and rep['cost']['margin_constrained'] == keys
+    assert rep['cost']['margin_limits'] == limits
     assert limits['min_gain_margin_db'] == 6.0 and limits['min_phase_margin_deg'] == 35.0
-    assert all(rep['tuning'][k]['margin_limits'] == limits for k in rep['controllers'])
-    assert '**Margin constraints on**' in (out / 'report.md').read_text(encoding='utf-8')
-    # the shipped defaults meet the limits, so a margin-constrained tuning never ends worse
-    # than a penalty: its best cost is below the penalty weight
-    assert all(rep['tuning'][k]['cost_m2s'] < limits['weight'] for k in rep['controllers'])
+    for k in keys:
+        assert rep['tuning'][k]['margin_limits'] == limits, k
+        assert _margin_failures(rep, k) == [], k
+        assert rep['tuning'][k]['cost_m2s'] < limits['weight'], k
+    assert f'**Margin constraints** in the tuning cost of {len(keys)} of {len(keys)}' in md
+    rep, md = runs['--no-margins']
+    assert rep['cost']['margin_slots'] == 'none' and rep['cost']['margin_limits'] is None
+    assert rep['cost']['margin_constrained'] == []
+    assert all(rep['tuning'][k]['margin_limits'] is None for k in keys)
+    assert '**Margin constraints off** (`--no-margins`)' in md
+    for k in keys:
+        if k.endswith('_paper_nominal'):
+            assert rep['tuning'][k]['x'] == default['tuning'][k]['x'], k
+    missed = [k for k in default['cost']['margin_constrained'] if _margin_failures(rep, k)]
+    assert missed, 'no unconstrained slot misses a limit: the default run\'s check is void'
+    for k in missed:
+        assert rep['linear']['controllers'][k]['margin_failures'] == _margin_failures(rep, k)
 
 
 def _md_section(md: str, head: str) -> str:
