@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: runs of one ROS episode before the demo gives up on an invalid one
+EPISODE_ATTEMPTS = 3
 
 
 def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: float,
@@ -50,9 +52,17 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
         try:
             runner.wait_for_axis(30.0)
             runner.confirm_setpoint(0.0)
-            wall = time.monotonic()
-            res = runner.run_reset_step(0.0, step, 0.2, duration - 0.2, out / f'{label}_bag')
-            wall = time.monotonic() - wall
+            for attempt in range(1, EPISODE_ATTEMPTS + 1):
+                # an invalid episode (e.g. this process starved and lost states on a busy
+                # machine) is detected and run again, as the tuner does
+                wall = time.monotonic()
+                bag = out / (f'{label}_bag' if attempt == 1 else f'{label}_bag_{attempt}')
+                res = runner.run_reset_step(0.0, step, 0.2, duration - 0.2, bag)
+                wall = time.monotonic() - wall
+                if res.completed and res.valid:
+                    break
+                print(f'[demo]   episode {label}, attempt {attempt}/{EPISODE_ATTEMPTS}: '
+                      f'{res.message}', flush=True)
         finally:
             runner.close()
             rclpy.try_shutdown()
