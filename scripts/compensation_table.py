@@ -52,6 +52,9 @@ ABLATIONS = {
     '`kd_fine = 0`': {'kd_fine': 0.0},
     '`u_breakaway = 0`': {'u_breakaway': 0.0},
     '`k_pf = 0`': {'k_pf': 0.0},
+    '`k_brake = 0` (no braking curve)': {'k_brake': 0.0},
+    '`stall_rate = 0` (no stall ramp)': {'stall_rate': 0.0},
+    '`u_fine_max = 0` (fine-zone damping unbounded)': {'u_fine_max': 0.0},
 }
 
 

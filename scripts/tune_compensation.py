@@ -46,7 +46,15 @@ the shipped file (the figures of ``python bench/bench_moves.py``). The printed
 Options for a search from elsewhere: ``--warm-file FILE`` starts at a parameter file (its
 ``hold_share`` too) instead of :data:`WARM_START`, ``--sigma0`` sets the CMA-ES step (share of
 the box), ``--settle-weight W`` multiplies the 100 mm settling target's excess terms in the
-cost (1: the cost above).
+cost (1: the cost above), ``--law stall`` / ``--law brake`` (repeatable) add the decision
+variables of the stall ramp (``v_stall`` in [1, 30] mm/s, log; ``stall_rate`` in [0, 20] V/s)
+and of the braking curve (``a_brake`` in [3, 100] m/s^2, log; ``k_brake`` in [0, 10] V s/m)
+and ``--law fine`` the bound of the fine-zone damping (``u_fine_max`` in [0.1, 5] V, log)
+of :data:`LAW_TERMS` to the search and print them; a warm-start config without the term (0)
+starts its rate or gain at 0 (off), its speed or deceleration at 5 mm/s or 20 m/s^2 and the
+bound at 5 V (about unbounded).
+Without ``--law`` the search is the one above. ``--add-move NAME`` (repeatable) adds a move
+of the benchmark by its name to the tuning subset, e.g. ``'step +100 mm from -125 mm'``.
 
 (run in the built workspace: ``source scripts/env.sh`` first; about 8 min of one core per
 type, 1.5-2 s per candidate; the three types take the same budget).
@@ -117,8 +125,21 @@ TARGET_FIELDS = (('hunting_pp_m', 'hunting_pp_max_m'),
                  ('overshoot_pct', 'overshoot_max_pct'))
 
 
-def search_space(kind: str) -> SearchSpace:
-    """The decision variables of ``kind`` (units in the module docstring's fields)."""
+#: Optional terms of the compensation law (``--law``): the decision variables each adds and
+#: the start of a variable whose warm-start config has it 0 (off); a zero rate or gain starts
+#: the term off.
+LAW_TERMS: dict[str, tuple[tuple[Variable, ...], dict[str, float]]] = {
+    'stall': ((Variable('v_stall', 1.0e-3, 3.0e-2, 'm/s', log=True),
+               Variable('stall_rate', 0.0, 20.0, 'V/s')), {'v_stall': 5.0e-3}),
+    'brake': ((Variable('a_brake', 3.0, 100.0, 'm/s^2', log=True),
+               Variable('k_brake', 0.0, 10.0, 'V s/m')), {'a_brake': 20.0}),
+    'fine': ((Variable('u_fine_max', 0.1, 5.0, 'V', log=True),), {'u_fine_max': 5.0}),
+}
+
+
+def search_space(kind: str, terms: Sequence[str] = ()) -> SearchSpace:
+    """The decision variables of ``kind`` (units in the module docstring's fields), plus
+    those of the optional law ``terms`` (keys of :data:`LAW_TERMS`)."""
     if kind == 'pid':
         gains = [Variable('kp', 8.0, 40.0, 'V/m'), Variable('kd', 0.05, 1.0, 'V s/m', log=True)]
     else:
@@ -135,6 +156,7 @@ def search_space(kind: str) -> SearchSpace:
         Variable('e_fine', 3.0e-4, 6.0e-3, 'm', log=True),
         Variable('kd_fine', 0.5, 30.0, 'V s/m', log=True),
         Variable('u_breakaway', 0.0, 0.04, 'V'),
+        *(v for t in terms for v in LAW_TERMS[t][0]),
     ])
 
 
@@ -155,7 +177,9 @@ def point_of(kind: str, config: ControllerConfig, space: SearchSpace, *,
     share = config.e_rest_hyst / max(E_REST_TOTAL - config.e_rest, 1e-12)
     values = {'hyst_share': share,
               'hold_share': config.hold_share if hold_share is None else hold_share}
-    x = [values.get(v.name, getattr(config, v.name, 0.0)) for v in space.variables]
+    start = {k: v for _, s in LAW_TERMS.values() for k, v in s.items()}
+    x = [values.get(v.name, getattr(config, v.name, 0.0) or start.get(v.name, 0.0))
+         for v in space.variables]
     return space.clip(np.array(x, dtype=float))
 
 
@@ -164,12 +188,18 @@ def rounded(fields: dict[str, float], digits: int = 3) -> dict[str, float]:
     return {k: (0.0 if v == 0.0 else float(f'{v:.{digits}g}')) for k, v in fields.items()}
 
 
-def tuning_moves(moves: Sequence[Move]) -> list[Move]:
-    """The tuning subset of the benchmark's moves (module docstring)."""
+def tuning_moves(moves: Sequence[Move], extra: Sequence[str] = ()) -> list[Move]:
+    """The tuning subset of the benchmark's moves (module docstring), plus the steps named in
+    ``extra`` (:class:`ValueError` for a name that is not one of ``moves``)."""
+    unknown = set(extra) - {m.name for m in moves}
+    if unknown:
+        msg = f'extra moves {sorted(unknown)!r} are not moves of the benchmark'
+        raise ValueError(msg)
     keep = {'step +2 mm from +0 mm', 'step -2 mm from +0 mm', 'step +10 mm from +0 mm',
             'step -10 mm from +0 mm', 'step +100 mm from +0 mm', 'step -100 mm from +0 mm',
             'step +2 mm from +125 mm', 'step -2 mm from -125 mm',
             'step +100 mm from +125 mm', 'step -100 mm from -125 mm'}
+    keep |= set(extra)
     return [m for m in moves if m.name in keep or m.kind != 'step']
 
 
@@ -250,6 +280,12 @@ def main() -> int:
                     help='start at this parameter file (e.g. the shipped one) instead of '
                          'WARM_START')
     ap.add_argument('--sigma0', type=float, default=0.25, help='CMA-ES step, share of the box')
+    ap.add_argument('--law', choices=sorted(LAW_TERMS), action='append', default=[],
+                    help='add the decision variables of an optional compensation term '
+                         '(repeatable; default none: the shipped files\' search)')
+    ap.add_argument('--add-move', action='append', default=[], metavar='NAME',
+                    help="add a benchmark move to the tuning subset, e.g. 'step +50 mm from "
+                         "+0 mm' (repeatable; default none)")
     ap.add_argument('--evaluate', action='store_true',
                     help='also run the full benchmark on the result and the shipped file')
     args = ap.parse_args()
@@ -257,9 +293,9 @@ def main() -> int:
     sim = load_preset(PRESET)
     plants = move_plants(sim.params)
     all_moves = standard_moves(sim.params)
-    moves = tuning_moves(all_moves)
+    moves = tuning_moves(all_moves, args.add_move)
     targets, limits = MoveTargets(), MarginLimits()
-    space = search_space(kind)
+    space = search_space(kind, args.law)
     shipped = ControllerConfig.from_params(
         load_params_yaml(CONFIG_DIR / f'realistic_32mm_{kind}.yaml'))
     base = ControllerConfig(controller_type=kind, u_overlap=U_OVERLAP, **WARM_START[kind])
@@ -330,7 +366,8 @@ def main() -> int:
     print(json.dumps(best))
     print('controller:\n  ros__parameters:\n    controller_type: ' + kind)
     for name in ('kp', 'kd', 'ka', 'k_pf', 'u_overlap', 'u_overlap_band', 'e_rest',
-                 'e_rest_hyst', 'k_rest', 'hold_share', 'e_fine', 'kd_fine', 'u_breakaway'):
+                 'e_rest_hyst', 'k_rest', 'hold_share', 'e_fine', 'kd_fine', 'u_breakaway',
+                 *(v.name for t in args.law for v in LAW_TERMS[t][0])):
         print(f'    {name}: {best[name]!r}')
     if args.evaluate:
         for label, c in (('shipped file', shipped), ('result', config)):

@@ -3,12 +3,17 @@
 # spool overlap, null leakage, unequal flow gains, sensor quantization and noise). SI units;
 # every value is a ControllerConfig field (src/it2flc_controller/README.md, 'Config fields').
 #
-# How found: scripts/tune_compensation.py --type t1 (CMA-ES, same budget and cost for the
-# three types) on the move benchmark's tuning subset (the 63 N load hold, the S-curve, steps of
-# +-2, +-10, +-100 mm from 0 and of 2 and 100 mm towards the near end, on the preset, its mass
-# -+30 % and its 16 corners, with the preset's sensor model), every candidate meeting the
-# margin limits at the nominal plant and the 32 Table 1 corners; the candidate of lowest mean
-# cost that passes the shipped-file checks with four noise seeds, rounded to three digits.
+# How found: scripts/tune_compensation.py --type t1 (CMA-ES, the cost of the shipped files'
+# search) with the braking curve, the stall ramp and the bound of the fine-zone damping in the
+# search (--law brake --law stall --law fine; the stall ramp then switched off, stall_rate 0:
+# it did not help the result) on the move benchmark's tuning subset (the 63 N
+# load hold, the S-curve, steps of +-2, +-10, +-50 and +-100 mm from 0, of 2 and 100 mm towards
+# the near end and of 100 mm away from the ends, on the preset, its mass -+30 % and its 16
+# corners, with the preset's sensor model), every candidate meeting the margin limits at the
+# nominal plant and the 32 Table 1 corners; the candidate of lowest mean cost that passes the
+# shipped-file checks with four noise seeds, rounded to three digits. Warm-started at the
+# former file with the new it2 file's ratios of kp, kd, ka, k_pf and its new terms
+# (doc/controller.md, 'Values for the realistic preset').
 # Measured figures on the full benchmark (python bench/bench_moves.py): doc/controller.md,
 # section 'Friction and overlap compensation'.
 #
@@ -22,21 +27,25 @@ controller:
     controller_type: t1
     # normal law: gains and pressure feedback (margin limits met at the nominal plant and
     # every Table 1 corner)
-    kp: 6.76             # [1/m]
-    kd: 0.162            # [s/m]
-    ka: 9.88             # [V]
-    k_pf: 0.00565        # [V/N]
+    kp: 8.99             # [1/m]
+    kd: 0.156            # [s/m]
+    ka: 7.37             # [V]
+    k_pf: 0.00858        # [V/N]
     # valve overlap inverse: x_overlap / kv = 5e-5 m / 2.5e-4 m/V
     u_overlap: 0.2       # [V]
-    u_overlap_band: 0.00236 # [V] (pressure-feedback noise about 2.6 mV rms)
+    u_overlap_band: 0.00155 # [V]
     # rest zone: in-position band with hysteresis; the hold law keeps hold_share of the force
     # at entry (the load the piston carries) and vents the rest
-    e_rest: 3.25e-05     # [m]
-    e_rest_hyst: 1.56e-05 # [m] (steady-state error at most e_rest + e_rest_hyst)
-    k_rest: 0.106        # [V/N]
-    hold_share: 0.558    # [-]
-    # fine zone: extra damping that catches a breakaway before it becomes a slip
-    e_fine: 0.00135      # [m]
-    kd_fine: 18.3        # [V s/m]
+    e_rest: 6.05e-05     # [m]
+    e_rest_hyst: 7.71e-06 # [m] (steady-state error at most e_rest + e_rest_hyst)
+    k_rest: 0.0457       # [V/N]
+    hold_share: 0.622    # [-]
+    # fine zone: extra damping that catches a breakaway before it becomes a slip, bounded
+    e_fine: 0.00262      # [m]
+    kd_fine: 21.7        # [V s/m]
+    u_fine_max: 0.412    # [V]
     # breakaway feed-forward (reaches the breakaway force against the null leakage)
-    u_breakaway: 0.0271  # [V]
+    u_breakaway: 0.03    # [V]
+    # braking curve: the approach speed capped at sqrt(2 a_brake |e|)
+    a_brake: 19.0        # [m/s^2]
+    k_brake: 7.12        # [V s/m]

@@ -209,7 +209,8 @@ def _every_field_changed() -> dict:
         universe_min=-1.2, universe_max=1.2, tau_d=0.003, derivative_on='error', u_min=-9.0,
         u_max=9.0, k_pf=0.01, tau_w=0.04, piston_area_m2=9.0e-4, u_overlap=0.2,
         u_overlap_band=0.005, e_rest=5e-5, e_rest_hyst=2e-5, k_rest=0.02, hold_share=0.5,
-        e_fine=0.002, kd_fine=5.0, u_breakaway=0.01).to_params()
+        e_fine=0.002, kd_fine=5.0, u_breakaway=0.01, v_stall=0.005, stall_rate=5.0,
+        a_brake=20.0, k_brake=1.0, u_fine_max=0.3).to_params()
     default = ControllerConfig().to_params()
     assert set(changed) == set(default) and all(changed[k] != default[k] for k in changed)
     return changed

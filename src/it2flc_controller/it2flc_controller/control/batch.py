@@ -74,12 +74,17 @@ class _MemberColumns(NamedTuple):
     e_fine: np.ndarray
     kd_fine: np.ndarray
     u_breakaway: np.ndarray
+    v_stall: np.ndarray
+    stall_rate: np.ndarray
+    a_brake: np.ndarray
+    k_brake: np.ndarray
+    u_fine_max: np.ndarray
 
 
 _FLAG_COLUMNS = ('is_pid', 'has_integral', 'back_calculation', 'derivative_on_measurement')
 #: Filter and integrator states of the reference engine, zeroed by a reset.
 _FILTER_STATES = ('_y_prev', '_r_prev', '_error_rate', '_force_prev', '_force_hp', '_integral',
-                  '_force_entry')
+                  '_force_entry', '_stall')
 
 
 class BatchOutput(NamedTuple):
@@ -215,6 +220,8 @@ class BatchController:
         self._any_fine = bool((columns.kd_fine > 0.0).any())
         self._any_breakaway = bool((columns.u_breakaway > 0.0).any())
         self._any_overlap = bool((columns.u_overlap > 0.0).any())
+        self._any_stall = bool((columns.stall_rate > 0.0).any())
+        self._any_brake = bool((columns.k_brake > 0.0).any())
 
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         """Reset all members, or those where the boolean ``mask`` (B,) is true."""
@@ -236,6 +243,7 @@ class BatchController:
             self._force_hp = np.zeros(b)
             self._integral = np.zeros(b)
             self._force_entry = np.zeros(b)  # A (p1 - p2) at the last rest-zone entry [N]
+            self._stall = np.zeros(b)  # stall ramp [V]
             self._rest = np.zeros(b, dtype=bool)
             self._last = BatchOutput(*(np.zeros(b) if name != 'saturated' else np.zeros(b, bool)
                                        for name in BatchOutput._fields))
@@ -376,7 +384,8 @@ class BatchController:
             core = core_fuzzy
         pressure_term = col.k_pf * force_hp
         u = core - pressure_term
-        u = self._compensate(u, e, de, force, rest, force_entry)
+        u, stall = self._compensate(u, e, de, force, rest, force_entry,
+                                    np.where(first, 0.0, dt))
         command = np.clip(u, col.u_min, col.u_max)
         new = BatchOutput(command, u, command != u, e, de, z_l, z_r, pressure_term)
         if hold.any():
@@ -390,6 +399,7 @@ class BatchController:
             self._force_hp = np.where(keep, force_hp, self._force_hp)
             self._integral = np.where(keep, w, self._integral)
             self._force_entry = np.where(keep, force_entry, self._force_entry)
+            self._stall = np.where(keep, stall, self._stall)
             self._rest = np.where(keep, rest, self._rest)
         else:
             self._t_prev = t.copy()
@@ -400,20 +410,40 @@ class BatchController:
             self._force_hp = force_hp
             self._integral = np.asarray(w, dtype=float).copy()
             self._force_entry = np.asarray(force_entry, dtype=float).copy()
+            self._stall = stall
             self._rest = rest
         self._last = new
         return new
 
     def _compensate(self, u: np.ndarray, e: np.ndarray, de: np.ndarray, force: np.ndarray,
-                    rest: np.ndarray, force_entry: np.ndarray) -> np.ndarray:
+                    rest: np.ndarray, force_entry: np.ndarray, dt: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """Friction and overlap compensation of the normal law ``u`` [V] (module docstring of
-        :mod:`.controller`), the same operations as the scalar controller, member by member."""
+        :mod:`.controller`), the same operations as the scalar controller, member by member;
+        and the new stall ramp [V] (``dt`` [s] is 0 at a first step)."""
         col = self._columns
+        if self._any_brake:  # braking curve: approach speed above sqrt(2 a_brake |e|)
+            excess = np.where(e > 0.0, -de, de) - np.sqrt(2.0 * col.a_brake * np.abs(e))
+            act = (col.k_brake > 0.0) & (excess > 0.0)
+            u = np.where(act & (e > 0.0), u - col.k_brake * excess,
+                         np.where(act & (e < 0.0), u + col.k_brake * excess, u))
         if self._any_fine:
             fine = (col.kd_fine > 0.0) & (np.abs(e) < col.e_fine)
-            u = np.where(fine, u + col.kd_fine * de, u)
+            term = col.kd_fine * de
+            term = np.where(col.u_fine_max > 0.0,
+                            np.clip(term, -col.u_fine_max, col.u_fine_max), term)
+            u = np.where(fine, u + term, u)
         if self._any_breakaway:
             u = np.where(col.u_breakaway > 0.0, u + col.u_breakaway * np.sign(e), u)
+        stall = np.zeros(u.shape)
+        if self._any_stall:
+            slow = ((col.stall_rate > 0.0) & (np.abs(de) < col.v_stall)
+                    & (np.abs(e) >= col.e_fine) & ~rest)  # outside the fine zone
+            step = col.stall_rate * dt
+            up = np.where(self._stall > 0.0, self._stall, 0.0) + step
+            down = np.where(self._stall < 0.0, self._stall, 0.0) - step
+            stall = np.where(slow & (e > 0.0), up, np.where(slow & (e < 0.0), down, 0.0))
+            u = np.where(col.stall_rate > 0.0, u + stall, u)
         if self._any_rest:
             u = np.where(rest, -(col.k_rest * (force - col.hold_share * force_entry)), u)
         if self._any_overlap:
@@ -421,4 +451,4 @@ class BatchController:
             ramp = np.clip(u / np.where(band > 0.0, band, 1.0), -1.0, 1.0)
             s = np.where(band > 0.0, ramp, np.sign(u))
             u = np.where((col.u_overlap > 0.0) & ~rest, u + col.u_overlap * s, u)
-        return u
+        return u, stall

@@ -164,11 +164,26 @@ PARAM_RANGES: dict[str, ParamRange] = {
     'u_breakaway': ParamRange(0.0, 5.0, 'V',
                               'breakaway feed-forward u_breakaway sign(e) outside the rest zone '
                               '(needs e_rest > 0)'),
+    'v_stall': ParamRange(0.0, 1.0, 'm/s',
+                          'stall speed: the stall ramp grows while |de| < v_stall outside the '
+                          'fine and rest zones'),
+    'stall_rate': ParamRange(0.0, 1.0e3, 'V/s',
+                             'rate of the stall ramp towards the target (a stalled piston '
+                             'breaks away), 0 = off'),
+    'a_brake': ParamRange(0.0, 1.0e3, 'm/s^2',
+                          'deceleration of the braking curve |v| <= sqrt(2 a_brake |e|)'),
+    'k_brake': ParamRange(0.0, 1.0e3, 'V s/m',
+                          'braking gain on the approach speed beyond the braking curve, '
+                          '0 = off'),
+    'u_fine_max': ParamRange(0.0, 10.0, 'V',
+                             'bound of the fine-zone damping |kd_fine de| <= u_fine_max, '
+                             '0 = unbounded'),
 }
 
 #: The compensation fields (all 0 by default: off); see :class:`ControllerConfig`.
 COMPENSATION_FIELDS = ('u_overlap', 'u_overlap_band', 'e_rest', 'e_rest_hyst', 'k_rest',
-                       'hold_share', 'e_fine', 'kd_fine', 'u_breakaway')
+                       'hold_share', 'e_fine', 'kd_fine', 'u_breakaway', 'v_stall',
+                       'stall_rate', 'a_brake', 'k_brake', 'u_fine_max')
 
 #: Allowed values of the string fields.
 CHOICES: dict[str, tuple[str, ...]] = {
@@ -279,6 +294,25 @@ class ControllerConfig:
         that the valve passes enough flow (against the null leakage) to reach the breakaway
         force for every error outside the band. Needs ``e_rest > 0`` (else a relay at
         ``e = 0``).
+    u_fine_max : float
+        Bound of the fine-zone damping [V]: ``kd_fine de`` clipped to ``+-u_fine_max``, so a
+        piston that enters the fine zone fast gets a bounded kick, a creeping one the full
+        damping. 0 (the default) is unbounded.
+    v_stall : float
+        Stall speed [m/s] of the stall ramp: outside the fine and rest zones the ramp grows
+        while ``|de| < v_stall``. 0 (the default): the ramp never acts.
+    stall_rate : float
+        Rate of the stall ramp [V/s]: ``stall_rate dt`` per step is added to the ramp towards
+        the target (``sign(e)``) while the piston is stalled outside the fine and rest zones
+        (``|e| >= e_fine``); the ramp is 0 again once ``|de| >= v_stall``, inside those zones
+        and when ``e`` changes sign. 0 (the default) is off.
+    a_brake : float
+        Deceleration of the braking curve [m/s^2]: the approach speed ``-sign(e) de`` is
+        capped at ``sqrt(2 a_brake |e|)``.
+    k_brake : float
+        Braking gain [V s/m]: outside the rest zone, an approach speed ``v_a`` above the
+        braking curve subtracts ``k_brake (v_a - sqrt(2 a_brake |e|)) sign(e)`` from the
+        command; below the curve, or moving away, nothing. 0 (the default) is off.
 
     The compensation (:data:`COMPENSATION_FIELDS`, all 0 by default) acts after the normal law
     (equations in :mod:`.controller` and doc/controller.md, 'Friction and overlap
@@ -318,6 +352,11 @@ class ControllerConfig:
     e_fine: float = 0.0
     kd_fine: float = 0.0
     u_breakaway: float = 0.0
+    v_stall: float = 0.0
+    stall_rate: float = 0.0
+    a_brake: float = 0.0
+    k_brake: float = 0.0
+    u_fine_max: float = 0.0
 
     def __post_init__(self) -> None:
         # Fill the per-type gain defaults, normalize (ROS hands over lists and ints), then

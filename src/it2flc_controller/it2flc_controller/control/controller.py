@@ -29,11 +29,30 @@ exactly)::
              |e| <  e_rest                 otherwise         (never with e_rest = 0)
     entry_k = F_k if rest_k and not rest_{k-1}, else entry_{k-1}   force at zone entry [N]
     rest:      u_c = -k_rest (F - hold_share entry)          hold law (0 V for k_rest = 0)
-    otherwise: u = u + kd_fine de   if |e| < e_fine          fine-zone damping
+    otherwise: v_a = -sign(e) de                             approach speed [m/s]
+               u = u - k_brake (v_a - sqrt(2 a_brake |e|)) sign(e)
+                                if v_a > sqrt(2 a_brake |e|) braking curve (k_brake > 0)
+               u = u + kd_fine de   if |e| < e_fine          fine-zone damping, the term
+                                                             clipped to +-u_fine_max if > 0
                u = u + u_breakaway sign(e)                   breakaway feed-forward
+               g_k = g_{k-1}^+ + stall_rate dt   if |de| < v_stall, |e| >= e_fine, e > 0
+                     g_{k-1}^- - stall_rate dt   if |de| < v_stall, |e| >= e_fine, e < 0
+                     0                           otherwise (moving, fine or rest zone)
+               u = u + g_k                                   stall ramp (stall_rate > 0)
                u_c = u + u_overlap s(u),                     overlap inverse
                s(u) = clip(u / u_overlap_band, -1, 1)
                (s = sign(u) for u_overlap_band = 0; u_c = u for u_overlap = 0)
+
+(``g^+ = max(g, 0)``, ``g^- = min(g, 0)``: the ramp [V] starts again from 0 when the error
+changes sign; ``dt`` is 0 at the first step.) The braking curve caps the approach speed at
+that of a constant deceleration ``a_brake`` to the target: a normal law tuned to approach
+fast no longer arrives at the band at speed. The bound ``u_fine_max`` keeps the fine-zone
+damping of a creeping piston and limits its kicks on a piston that enters the zone fast. The
+stall ramp breaks a piston away that stalls outside the fine zone (stiction, the valve's
+overlap and null leakage against a small command): it grows the command towards the target
+until the piston moves and drops back to 0 at once, when the friction falls from static to
+Coulomb, so the slip is not driven further; inside the fine zone the breakaway is left to
+``u_breakaway`` and ``kd_fine``.
 
 The hold law is sent without the overlap inverse: it acts through the valve's own overlap,
 so it drives the force towards ``hold_share entry`` only while ``|k_rest (F - hold_share
@@ -164,6 +183,11 @@ class ControllerConstants(NamedTuple):
     e_fine: float
     kd_fine: float
     u_breakaway: float
+    v_stall: float
+    stall_rate: float
+    a_brake: float
+    k_brake: float
+    u_fine_max: float
 
 
 def controller_constants(config: ControllerConfig) -> ControllerConstants:
@@ -184,7 +208,10 @@ def controller_constants(config: ControllerConfig) -> ControllerConstants:
         k_pf=config.k_pf, tau_w=config.tau_w, piston_area_m2=config.piston_area_m2,
         u_overlap=config.u_overlap, u_overlap_band=config.u_overlap_band, e_rest=config.e_rest,
         e_rest_hyst=config.e_rest_hyst, k_rest=config.k_rest, hold_share=config.hold_share,
-        e_fine=config.e_fine, kd_fine=config.kd_fine, u_breakaway=config.u_breakaway)
+        e_fine=config.e_fine, kd_fine=config.kd_fine, u_breakaway=config.u_breakaway,
+        v_stall=config.v_stall, stall_rate=config.stall_rate,
+        a_brake=config.a_brake, k_brake=config.k_brake,
+        u_fine_max=config.u_fine_max)
 
 
 _NAN = math.nan
@@ -243,6 +270,7 @@ class Controller:
         self._integral = 0.0  # integral term w [V]
         self._rest = False  # in the rest zone (e_rest) at the last step
         self._force_entry = 0.0  # A (p1 - p2) at the last rest-zone entry [N]
+        self._stall = 0.0  # stall ramp [V]
         self._last: StepOutput | None = None
 
     def set_config(self, config: ControllerConfig) -> None:
@@ -298,6 +326,7 @@ class Controller:
             if rest and not self._rest:  # entering the zone: the force the hold law refers to
                 force_entry = force
         if t_prev is None:
+            dt = 0.0
             de = 0.0
             force_hp = 0.0
         else:
@@ -337,16 +366,40 @@ class Controller:
                 core = core + w
         pressure_term = c.k_pf * force_hp
         u = core - pressure_term
+        stall = 0.0  # stall ramp [V] (0 in the rest zone and while moving)
         if rest:
             u = -(c.k_rest * (force - c.hold_share * force_entry))
         else:
+            if c.k_brake > 0.0:  # braking curve: approach speed above sqrt(2 a_brake |e|)
+                a2 = 2.0 * c.a_brake
+                if e > 0.0:
+                    excess = -de - math.sqrt(a2 * e)
+                    if excess > 0.0:
+                        u = u - c.k_brake * excess
+                elif e < 0.0:
+                    excess = de - math.sqrt(-a2 * e)
+                    if excess > 0.0:
+                        u = u + c.k_brake * excess
             if c.kd_fine > 0.0 and abs(e) < c.e_fine:
-                u = u + c.kd_fine * de
+                if c.u_fine_max > 0.0:  # the damping term bounded to +-u_fine_max
+                    fine = c.kd_fine * de
+                    u = u + (-c.u_fine_max if fine < -c.u_fine_max else
+                             (c.u_fine_max if fine > c.u_fine_max else fine))
+                else:
+                    u = u + c.kd_fine * de
             if c.u_breakaway > 0.0:
                 if e > 0.0:
                     u = u + c.u_breakaway
                 elif e < 0.0:
                     u = u - c.u_breakaway
+            if c.stall_rate > 0.0:  # outside the fine zone
+                if abs(de) < c.v_stall and abs(e) >= c.e_fine:
+                    prev = self._stall
+                    if e > 0.0:
+                        stall = (prev if prev > 0.0 else 0.0) + c.stall_rate * dt
+                    elif e < 0.0:
+                        stall = (prev if prev < 0.0 else 0.0) - c.stall_rate * dt
+                u = u + stall
         if c.u_overlap > 0.0 and not rest:  # the hold law acts through the valve's overlap
             band = c.u_overlap_band
             if band > 0.0:
@@ -366,5 +419,6 @@ class Controller:
         self._integral = w
         self._rest = rest
         self._force_entry = force_entry
+        self._stall = stall
         self._last = out
         return out

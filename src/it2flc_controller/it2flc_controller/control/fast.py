@@ -21,17 +21,19 @@ Array layouts (all float64 C-contiguous unless noted; ``B`` members; row indices
 ``IN_*``, ``MEMBER_*``, ``STATE_*`` and ``OUT_*`` constants below):
 
 * ``inp`` (5, B): rows ``t_s`` [s], ``r`` [m], ``y`` [m], ``p1`` [Pa], ``p2`` [Pa];
-* ``members`` (25, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
+* ``members`` (30, B): rows ``kp, kd, ka, ki, kt, tau_d, universe_min, universe_max, u_min,
   u_max, k_pf, tau_w, piston_area_m2, is_pid, back_calculation, derivative_on_measurement``
   (these three 0/1), then the compensation ``u_overlap, u_overlap_band, e_rest, e_rest_hyst,
-  k_rest, e_fine, kd_fine, u_breakaway, hold_share``;
+  k_rest, e_fine, kd_fine, u_breakaway, hold_share, v_stall, stall_rate, a_brake, k_brake,
+  u_fine_max``;
 * ``level_tables`` (B, 28): row ``b`` is member ``b``'s
   :func:`~it2flc_controller.fuzzy.compiled.level_table`;
 * ``order_lower``, ``order_upper`` (B, 5) intp: level index of each sorted position;
-* ``state`` (18, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
-  has_prev, rest, force_entry`` and the last output ``command, cmd_unsat, saturated, error,
+* ``state`` (19, B): rows ``t_prev, y_prev, r_prev, error_rate, force, force_hp, integral,
+  has_prev, rest, force_entry, stall`` and the last output ``command, cmd_unsat, saturated, error,
   error_rate, z_lower, z_upper, pressure_term`` (``has_prev = 0`` after a reset: no ``dt``
-  yet; ``rest`` 1 in the rest zone; ``force_entry`` the force at the last rest-zone entry);
+  yet; ``rest`` 1 in the rest zone; ``force_entry`` the force at the last rest-zone entry;
+  ``stall`` the stall ramp [V]);
 * ``out`` (7, B) and ``out_saturated`` (B,) bool: the step's output, rows as the last output
   in ``state`` without ``saturated``.
 
@@ -65,16 +67,17 @@ N_IN = 5
  MEMBER_PISTON_AREA, MEMBER_IS_PID, MEMBER_BACK_CALCULATION,
  MEMBER_DERIVATIVE_ON_MEASUREMENT, MEMBER_U_OVERLAP, MEMBER_U_OVERLAP_BAND, MEMBER_E_REST,
  MEMBER_E_REST_HYST, MEMBER_K_REST, MEMBER_E_FINE, MEMBER_KD_FINE,
- MEMBER_U_BREAKAWAY, MEMBER_HOLD_SHARE) = range(25)
-N_MEMBER = 25
+ MEMBER_U_BREAKAWAY, MEMBER_HOLD_SHARE, MEMBER_V_STALL, MEMBER_STALL_RATE,
+ MEMBER_A_BRAKE, MEMBER_K_BRAKE, MEMBER_U_FINE_MAX) = range(30)
+N_MEMBER = 30
 # rows of ``state``: filter and integrator states, then the last output
 (STATE_T_PREV, STATE_Y_PREV, STATE_R_PREV, STATE_ERROR_RATE, STATE_FORCE, STATE_FORCE_HP,
- STATE_INTEGRAL, STATE_HAS_PREV, STATE_REST, STATE_FORCE_ENTRY) = range(10)
-STATE_LAST = 10  # first row of the last output; rows below it are reset
+ STATE_INTEGRAL, STATE_HAS_PREV, STATE_REST, STATE_FORCE_ENTRY, STATE_STALL) = range(11)
+STATE_LAST = 11  # first row of the last output; rows below it are reset
 (STATE_LAST_COMMAND, STATE_LAST_CMD_UNSAT, STATE_LAST_SATURATED, STATE_LAST_ERROR,
  STATE_LAST_ERROR_RATE, STATE_LAST_Z_LOWER, STATE_LAST_Z_UPPER,
  STATE_LAST_PRESSURE_TERM) = range(STATE_LAST, STATE_LAST + 8)
-N_STATE = 18
+N_STATE = 19
 # rows of ``out``
 (OUT_COMMAND, OUT_CMD_UNSAT, OUT_ERROR, OUT_ERROR_RATE, OUT_Z_LOWER, OUT_Z_UPPER,
  OUT_PRESSURE_TERM) = range(7)
@@ -117,7 +120,9 @@ def pack_constants(configs: Sequence[ControllerConfig]) -> FastConstants:
           k.u_max, k.k_pf, k.tau_w, k.piston_area_m2, float(k.is_pid),
           float(k.back_calculation), float(k.derivative_on_measurement), k.u_overlap,
           k.u_overlap_band, k.e_rest, k.e_rest_hyst, k.k_rest, k.e_fine, k.kd_fine,
-          k.u_breakaway, k.hold_share] for k in constants],
+          k.u_breakaway, k.hold_share, k.v_stall, k.stall_rate,
+          k.a_brake, k.k_brake, k.u_fine_max]
+         for k in constants],
         dtype=np.float64).T)
     level_tables = np.array([k.level_tables[0] for k in constants], dtype=np.float64)
     order_lower = np.array([k.fls.order_lower for k in constants], dtype=np.intp)
@@ -231,19 +236,45 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
                 core = core + w
         pressure_term = members[MEMBER_K_PF, b] * force_hp
         u = core - pressure_term
+        stall = 0.0  # stall ramp [V] (0 in the rest zone and while moving)
         if rest:
             u = -(members[MEMBER_K_REST, b] * (force - members[MEMBER_HOLD_SHARE, b]
                                                * force_entry))
         else:
+            k_brake = members[MEMBER_K_BRAKE, b]
+            if k_brake > 0.0:  # braking curve: approach speed above sqrt(2 a_brake |e|)
+                a2 = 2.0 * members[MEMBER_A_BRAKE, b]
+                if e > 0.0:
+                    excess = -de - math.sqrt(a2 * e)
+                    if excess > 0.0:
+                        u = u - k_brake * excess
+                elif e < 0.0:
+                    excess = de - math.sqrt(-a2 * e)
+                    if excess > 0.0:
+                        u = u + k_brake * excess
             kd_fine = members[MEMBER_KD_FINE, b]
             if kd_fine > 0.0 and abs(e) < members[MEMBER_E_FINE, b]:
-                u = u + kd_fine * de
+                u_fine_max = members[MEMBER_U_FINE_MAX, b]
+                if u_fine_max > 0.0:  # the damping term bounded to +-u_fine_max
+                    u = u + min(max(kd_fine * de, -u_fine_max), u_fine_max)
+                else:
+                    u = u + kd_fine * de
             u_breakaway = members[MEMBER_U_BREAKAWAY, b]
             if u_breakaway > 0.0:
                 if e > 0.0:
                     u = u + u_breakaway
                 elif e < 0.0:
                     u = u - u_breakaway
+            stall_rate = members[MEMBER_STALL_RATE, b]
+            if stall_rate > 0.0:  # outside the fine zone
+                if (abs(de) < members[MEMBER_V_STALL, b]
+                        and abs(e) >= members[MEMBER_E_FINE, b]):
+                    prev = state[STATE_STALL, b]
+                    if e > 0.0:
+                        stall = (prev if prev > 0.0 else 0.0) + stall_rate * dt
+                    elif e < 0.0:
+                        stall = (prev if prev < 0.0 else 0.0) - stall_rate * dt
+                u = u + stall
         u_overlap = members[MEMBER_U_OVERLAP, b]
         if u_overlap > 0.0 and not rest:  # the hold law acts through the valve's overlap
             band = members[MEMBER_U_OVERLAP_BAND, b]
@@ -272,6 +303,7 @@ def batch_step(inp: np.ndarray, members: np.ndarray, level_tables: np.ndarray,
         state[STATE_HAS_PREV, b] = 1.0
         state[STATE_REST, b] = 1.0 if rest else 0.0
         state[STATE_FORCE_ENTRY, b] = force_entry
+        state[STATE_STALL, b] = stall
         state[STATE_LAST_COMMAND, b] = command
         state[STATE_LAST_CMD_UNSAT, b] = u
         state[STATE_LAST_SATURATED, b] = 1.0 if saturated else 0.0

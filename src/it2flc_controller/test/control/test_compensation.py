@@ -184,9 +184,10 @@ def compensated_configs(n, rng):
     return cfgs
 
 
-def drive_all(cfgs, n_steps, rng, hold_prob=0.05):
+def drive_all(cfgs, n_steps, rng, hold_prob=0.05, log=None):
     """Scalar controllers and both engines on one random sequence (an integrating plant
-    driven by the fast engine's command, setpoint jumps, noisy pressures, some dt == 0)."""
+    driven by the fast engine's command, setpoint jumps, noisy pressures, some dt == 0);
+    ``log``, a list, gets the inputs ``(t, r, y, p1)`` of every step (``p2`` is P0)."""
     n = len(cfgs)
     fast = BatchController(cfgs, engine='fast')
     ref = BatchController(cfgs, engine='reference')
@@ -200,6 +201,8 @@ def drive_all(cfgs, n_steps, rng, hold_prob=0.05):
         r = np.where(rng.random(n) < 0.004, rng.uniform(-5e-3, 5e-3, n), r)
         p1 = P0 + rng.normal(0.0, 2e4, n)
         p2 = np.full(n, P0)
+        if log is not None:
+            log.append((t.copy(), r.copy(), y.copy(), p1.copy()))
         fo = fast.step(t, r, y, p1, p2)
         ro = ref.step(t, r, y, p1, p2)
         so = [c.step(t[i], r[i], y[i], p1[i], p2[i]) for i, c in enumerate(scalar)]
@@ -207,14 +210,14 @@ def drive_all(cfgs, n_steps, rng, hold_prob=0.05):
         y = y + DT * 0.3 * fo.command + rng.normal(0.0, 2e-6, n)
 
 
-def assert_engines_agree(cfgs, rng, reset_at: int | None = None) -> int:
+def assert_engines_agree(cfgs, rng, reset_at: int | None = None, log=None) -> int:
     """Drive ``cfgs`` in the scalar controller and both engines (:func:`drive_all`): every
     output, the rest flags and the integrals equal to 1e-12; with ``reset_at`` a
     ``reset(mask)`` of every other member at that step in all three. Returns the number of
-    rest-zone transitions."""
+    rest-zone transitions (``log`` as for :func:`drive_all`)."""
     transitions = 0
     prev = np.zeros(len(cfgs), dtype=bool)
-    for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng):
+    for k, fo, ro, so, (fast, ref, scalar) in drive_all(cfgs, 1500, rng, log=log):
         for f in fo._fields:
             a, b = getattr(fo, f), getattr(ro, f)
             c = np.array([getattr(o, f) for o in so], dtype=a.dtype)
@@ -318,3 +321,132 @@ def test_hold_share_scalar_reference_fast_equal(seed):
             for i, c in enumerate(compensated_configs(30, rng))]
     assert sum(c.hold_share > 0.0 and c.k_rest > 0.0 and c.e_rest > 0.0 for c in cfgs) >= 8
     assert assert_engines_agree(cfgs, rng, reset_at=700) > 50
+
+
+# ------------------------------------------------------- stall ramp and braking curve
+def test_stall_ramp_grows_while_stalled_and_resets():
+    """Outside the rest zone and with |de| < v_stall the ramp grows by stall_rate dt per step
+    towards the target (0 at the first step); it is 0 again once the piston moves, in the
+    rest zone and after the error changes sign."""
+    rate, v_stall = 5.0, 5e-3
+    base = Controller(pd(e_rest=1e-4))
+    ramp = Controller(pd(e_rest=1e-4, stall_rate=rate, v_stall=v_stall))
+    for k in range(5):  # stalled 1 mm short (no dt at the first step)
+        b = base.step(k * DT, 1e-3, 0.0, P0, P0)
+        out = ramp.step(k * DT, 1e-3, 0.0, P0, P0)
+        assert out.command == pytest.approx(b.command + k * rate * DT, rel=1e-13, abs=1e-15)
+    for k in range(5, 8):  # stalled 1 mm beyond: from 0 again, towards the target (negative)
+        b = base.step(k * DT, -1e-3, 0.0, P0, P0)
+        out = ramp.step(k * DT, -1e-3, 0.0, P0, P0)
+        want = b.command - (k - 4) * rate * DT
+        assert out.command == pytest.approx(want, rel=1e-13, abs=1e-15)
+    b = base.step(8 * DT, -1e-3, -3e-5, P0, P0)  # moving at 10 mm/s: no ramp
+    assert abs(b.error_rate) > v_stall
+    assert ramp.step(8 * DT, -1e-3, -3e-5, P0, P0).command == b.command
+    c = Controller(pd(e_rest=1e-4, k_rest=0.01, stall_rate=rate, v_stall=v_stall))
+    twin = Controller(pd(e_rest=1e-4, k_rest=0.01))
+    n_slow = 0
+    for k, y in enumerate((0.0, 0.0, 0.0, 1e-3, 1e-3, 1e-3) + (0.5e-3,) * 30):
+        out, b = c.step(k * DT, 1e-3, y, P0, P0), twin.step(k * DT, 1e-3, y, P0, P0)
+        if k == 2:  # stalled 1 mm short: the ramp of two steps
+            assert out.command == pytest.approx(b.command + 2 * rate * DT, rel=1e-13)
+        elif k in (3, 4, 5):  # at rest: the hold law alone, the ramp 0
+            assert c.at_rest and out.command == b.command
+        elif k > 5:  # left the zone: no ramp while moving, then a ramp from 0
+            assert not c.at_rest
+            n_slow = n_slow + 1 if abs(b.error_rate) < v_stall else 0
+            assert out.command == pytest.approx(b.command + n_slow * rate * DT, rel=1e-13)
+    assert n_slow > 5 and out.command > b.command
+
+
+def test_braking_curve_acts_only_beyond_it():
+    """The command is u - k_brake (v_a - sqrt(2 a_brake |e|)) sign(e) for an approach speed
+    v_a above the braking curve, u below it or when moving away."""
+    k_brake, a_brake = 2.0, 10.0
+    for r, y0, dy, acts in ((0.03, 0.0, 1e-3, True),  # e > 0, approaching at 1 m/s
+                            (-0.03, 0.0, -1e-3, True),  # e < 0, approaching at 1 m/s
+                            (0.03, 0.0, 1e-4, False),  # 0.1 m/s < sqrt(2 10 0.03) = 0.77
+                            (0.03, 0.0, -1e-3, False)):  # moving away
+        base = Controller(pd().replace(kd=0.5))
+        brake = Controller(pd(k_brake=k_brake, a_brake=a_brake).replace(kd=0.5))
+        for k in range(10):  # at 21 mm the curve is 0.65 m/s
+            y = y0 + k * dy
+            b = base.step(k * DT, r, y, P0, P0)
+            out = brake.step(k * DT, r, y, P0, P0)
+        e, de = b.error, b.error_rate
+        v_a = -math.copysign(1.0, e) * de
+        excess = v_a - math.sqrt(2.0 * a_brake * abs(e))
+        assert (excess > 0.0) == acts
+        want = b.command - math.copysign(k_brake * excess, e) if acts else b.command
+        assert out.command == pytest.approx(want, rel=1e-14, abs=1e-15)
+        assert out.command != b.command if acts else out.command == b.command
+
+
+def test_stall_ramp_and_braking_curve_off_is_bit_for_bit():
+    """stall_rate = 0 (any v_stall), v_stall = 0 (any rate), k_brake = 0 (any a_brake) and
+    u_fine_max = 0 leave every output equal to the law without them (every type,
+    compensated)."""
+    rng = np.random.default_rng(6)
+    comp = dict(u_overlap=0.2, u_overlap_band=0.005, e_rest=2e-3, e_rest_hyst=1e-3,
+                k_rest=0.02, hold_share=0.5, e_fine=5e-3, kd_fine=2.0, u_breakaway=0.01)
+    for kind in ('it2', 't1', 'pid'):
+        a = Controller(ControllerConfig(controller_type=kind, ki=5.0, **comp))
+        others = [Controller(ControllerConfig(controller_type=kind, ki=5.0, **comp, **idle))
+                  for idle in (dict(v_stall=0.01), dict(stall_rate=20.0), dict(a_brake=10.0),
+                               dict(u_fine_max=0.0, a_brake=5.0, v_stall=0.02))]
+        for k in range(1000):
+            y = 4e-3 * math.sin(2.0 * math.pi * k / 300.0)
+            p1 = P0 + rng.normal(0, 2e4)
+            oa = a.step(k * DT, 0.0, y, p1, P0)
+            for o in others:
+                assert o.step(k * DT, 0.0, y, p1, P0) == oa
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_stall_ramp_and_braking_curve_scalar_reference_fast_equal(seed):
+    """With the stall ramp and the braking curve (some members without): every output, the
+    rest flags and the integrals equal to 1e-12 in the scalar controller and both engines,
+    with dt = 0 holds and a reset(mask) in between; the ramp, the curve and the bound of the
+    fine-zone damping act (a replay without each changes the command of the members with it,
+    and only theirs)."""
+    pytest.importorskip('numba')
+    rng = np.random.default_rng(20 + seed)
+    cfgs = [c.replace(stall_rate=0.0 if i % 4 == 1 else float(rng.uniform(1.0, 50.0)),
+                      v_stall=float(rng.uniform(1e-3, 3e-2)),
+                      k_brake=0.0 if i % 5 == 2 else float(rng.uniform(0.1, 5.0)),
+                      a_brake=float(rng.uniform(0.05, 5.0)),
+                      u_fine_max=0.0 if i % 3 == 0 else float(rng.uniform(1e-3, 2e-2)),
+                      hold_share=float(rng.uniform(0.0, 1.0)))
+            for i, c in enumerate(compensated_configs(30, rng))]
+    log = []
+    assert assert_engines_agree(cfgs, rng, reset_at=700, log=log) > 50
+    for kind, off_fields in (('stall_rate', dict(stall_rate=0.0)),
+                             ('k_brake', dict(k_brake=0.0)),
+                             ('u_fine_max', dict(u_fine_max=0.0))):
+        on = [Controller(c) for c in cfgs]
+        off = [Controller(c.replace(**off_fields)) for c in cfgs]
+        acted = np.zeros(len(cfgs), dtype=bool)
+        for k, (t, r, y, p1) in enumerate(log):
+            if k == 701:  # the members reset at step 700: replay without them
+                break
+            for i in range(len(cfgs)):
+                a = on[i].step(t[i], r[i], y[i], p1[i], P0)
+                acted[i] |= a.cmd_unsat != off[i].step(t[i], r[i], y[i], p1[i], P0).cmd_unsat
+        has = [getattr(c, kind) > 0.0 for c in cfgs]
+        assert acted.sum() >= 5 and not acted[~np.array(has)].any(), kind
+
+
+def test_fine_zone_damping_bound():
+    """u_fine_max bounds the term kd_fine de to +-u_fine_max; a smaller term is unchanged."""
+    kd_fine, bound = 50.0, 0.1
+    base = Controller(pd(e_fine=2e-3))
+    fine = Controller(pd(e_fine=2e-3, kd_fine=kd_fine, u_fine_max=bound))
+    clipped = []
+    for k, y in enumerate((0.0, 1e-6, 2e-5, 4e-5, 4e-5, 4e-5, 4e-5)):
+        b = base.step(k * DT, 1e-3, y, P0, P0)
+        f = fine.step(k * DT, 1e-3, y, P0, P0)
+        term = kd_fine * b.error_rate
+        want = b.command + (term if abs(term) <= bound else math.copysign(bound, term))
+        assert f.command == want
+        clipped.append(abs(term) > bound)
+    assert any(clipped) and not all(clipped[1:])
