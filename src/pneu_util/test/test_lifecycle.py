@@ -12,7 +12,10 @@ from pneu_util.stamps import stamp_msg, stamp_ns
 
 
 def test_first_signal_sets_the_flag_second_interrupts() -> None:
-    """SIGTERM then SIGINT: a flag first (callbacks finish), KeyboardInterrupt second."""
+    """SIGTERM then SIGINT: a flag first (callbacks finish), KeyboardInterrupt second; the
+    handlers the process had before come back (SIG_IGN for SIGINT in a job started in the
+    background by a shell without job control, Python's default handler otherwise)."""
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     stop = ShutdownSignals()
     try:
         assert not stop.requested
@@ -22,7 +25,7 @@ def test_first_signal_sets_the_flag_second_interrupts() -> None:
             os.kill(os.getpid(), signal.SIGINT)
     finally:
         stop.restore()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
 
 
 def test_interrupt_mode_raises_at_once() -> None:
