@@ -27,6 +27,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 #: runs of one ROS episode before the demo gives up on an invalid one
@@ -39,38 +40,51 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
     import rclpy
 
     from ca_tuner.bags.io import read_trace
+    from ca_tuner.errors import TunerError
     from ca_tuner.ros.episode_node import EpisodeRunner
+    from ca_tuner.tuning.settings import Invalid, retry_invalid
     from pneu_bringup.bringup import Supervisor, node_commands
 
     # paced lockstep so that this recorder loses nothing; the episode is the deterministic one
     # the tuner uses (reset-flagged start, setpoints scheduled on the state stamps)
     cmds = node_commands('', 'lockstep', str(params_file) if params_file else None,
                          plant_args=['-p', 'lockstep_max_rtf:=1.5'])
+    bags = (out / (f'{label}_bag' if n == 1 else f'{label}_bag_{n}')
+            for n in range(1, EPISODE_ATTEMPTS + 1))
+    failure = None
     with Supervisor(cmds, log_dir=out / 'logs' / label) as sup:
         rclpy.init()
         runner = EpisodeRunner('', use_sim_time=True)
+
+        def attempt() -> tuple[Any, float] | Invalid:
+            wall = time.monotonic()
+            res = runner.run_reset_step(0.0, step, 0.2, duration - 0.2, next(bags))
+            if not (res.completed and res.valid):
+                return Invalid(res.message)
+            return res, time.monotonic() - wall
+
+        def rerun(why: str, n: int) -> None:
+            print(f'[demo]   episode {label} invalid ({why}): run again '
+                  f'({n}/{EPISODE_ATTEMPTS - 1})', flush=True)
+
         try:
             runner.wait_for_axis(30.0)
             runner.confirm_setpoint(0.0)
-            for attempt in range(1, EPISODE_ATTEMPTS + 1):
-                # an invalid episode (e.g. this process starved and lost states on a busy
-                # machine) is detected and run again, as the tuner does
-                wall = time.monotonic()
-                bag = out / (f'{label}_bag' if attempt == 1 else f'{label}_bag_{attempt}')
-                res = runner.run_reset_step(0.0, step, 0.2, duration - 0.2, bag)
-                wall = time.monotonic() - wall
-                if res.completed and res.valid:
-                    break
-                print(f'[demo]   episode {label}, attempt {attempt}/{EPISODE_ATTEMPTS}: '
-                      f'{res.message}', flush=True)
+            # an invalid episode (e.g. this process starved and lost states on a busy
+            # machine) is detected and run again, as the tuner does
+            try:
+                res, wall = retry_invalid(attempt, EPISODE_ATTEMPTS - 1,
+                                          where=f'episode {label}', on_retry=rerun)
+            except TunerError as err:
+                failure = str(err)
         finally:
             runner.close()
             rclpy.try_shutdown()
         dead = sup.dead()
         if dead:
             raise RuntimeError(f'{dead[0][0]} died (code {dead[0][1]}); see {out}/logs')
-    if not (res.completed and res.valid):
-        raise RuntimeError(f'episode {label}: {res.message}')
+    if failure is not None:
+        raise RuntimeError(failure)
     return read_trace(res.bag), res.duration_s, wall
 
 
