@@ -68,8 +68,7 @@ def run_step_over_ros(out: Path, label: str, params_file: Path | None, step: flo
                   f'({n}/{EPISODE_ATTEMPTS - 1})', flush=True)
 
         try:
-            runner.wait_for_axis(30.0)
-            runner.confirm_setpoint(0.0)
+            runner.wait_for_axis(30.0)  # each episode confirms its start setpoint itself
             # an invalid episode (e.g. this process starved and lost states on a busy
             # machine) is detected and run again, as the tuner does
             try:

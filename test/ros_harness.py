@@ -220,7 +220,6 @@ def lockstep_step_episodes(spawn: ProcessGroup, out: Path, step_m: float, hold_s
         runner.wait_for_axis(30.0)
         for i in range(n):
             for attempt in range(EPISODE_ATTEMPTS):
-                runner.confirm_setpoint(0.0)
                 name = f'bag{attempt}' if n == 1 else f'ep{i}_bag{attempt}'
                 res = runner.run_reset_step(0.0, step_m, hold_s, run_s, out / name)
                 if res.valid:

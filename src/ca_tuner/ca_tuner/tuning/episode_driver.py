@@ -328,15 +328,20 @@ class EpisodeDriver:
 
     def run_reset_step(self, start_m: float, step_m: float, hold_s: float, episode_s: float,
                        bag_path: Path | str, *, storage: str = 'mcap',
-                       limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0
-                       ) -> EpisodeResult:
+                       limits: SafetyLimits | None = None, wall_timeout_s: float = 120.0,
+                       confirm_timeout_s: float = 5.0) -> EpisodeResult:
         """A deterministic step episode on a sim that offers ``plant_sim/reset``.
 
-        The plant is reset; its first state after the reset (stamp ``t_r``, named in the
-        service's answer) carries ``STATUS_RESET``, so the controller starts from clean
-        filters. The setpoints go out at once, stamped ``t_r`` (``start_m``) and
-        ``t_r + hold_s`` (``start_m + step_m``); the controller applies each from the state with
-        that stamp. The bag keeps exactly the messages stamped in
+        First the controller must report ``start_m`` as its setpoint
+        (:meth:`confirm_setpoint`, ``confirm_timeout_s`` [s, wall]; an invalid episode if it
+        does not): a lockstep sim publishes its reset state from inside the reset service, so
+        the controller answers the first states before the scheduled setpoints below reach it,
+        with the setpoint it holds; one left at the target by the previous episode would take
+        the step at the reset. Then the plant is reset; its first state after the reset
+        (stamp ``t_r``, named in the service's answer) carries ``STATUS_RESET``, so the
+        controller starts from clean filters. The setpoints go out at once, stamped ``t_r``
+        (``start_m``) and ``t_r + hold_s`` (``start_m + step_m``); the controller applies each
+        from the state with that stamp. The bag keeps exactly the messages stamped in
         ``[t_r, t_r + hold_s + episode_s]``. The episode then does not depend on how far this
         node lags behind a lockstep sim, as long as no message is lost (pace the sim with
         ``lockstep_max_rtf`` if this node cannot keep up). ``valid`` is False if the
@@ -344,6 +349,13 @@ class EpisodeDriver:
         are :class:`~ca_tuner.tuning.episode_monitor.StepWindowMonitor`'s. On a lockstep sim
         the end waits up to :data:`COMMAND_DRAIN_S` for the commands of the last states.
         """
+        if not self.has_reset():
+            raise TunerError(f'{self.ns or "/"}: no plant_sim/reset service')
+        try:
+            self.confirm_setpoint(start_m, timeout_s=confirm_timeout_s)
+        except TunerError as err:
+            return EpisodeResult(bag=None, completed=False, message=f'invalid: {err}',
+                                 n_states=0, duration_s=0.0, valid=False)
         monitor = StepWindowMonitor(start_m, step_m, hold_s, episode_s, limits,
                                     commands_required=self.plant_is_lockstep())
         bag = BagWriter(bag_path, storage=storage, namespace=self.ns)
@@ -351,8 +363,6 @@ class EpisodeDriver:
             self._step, self._prebuf, self._wbag = monitor, [], bag
         message, completed, valid = 'completed', True, True
         try:
-            if not self.has_reset():
-                raise TunerError(f'{self.ns or "/"}: no plant_sim/reset service')
             success, answer, t_r = self._call_reset()
             if not success:
                 raise TunerError(f'plant reset refused: {answer!r}')

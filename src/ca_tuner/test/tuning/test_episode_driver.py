@@ -328,14 +328,40 @@ def test_run_reset_step_keeps_exactly_the_window(tmp_path: Path, lockstep: bool)
                                                                 (t_r + 300 * MS, 0.04)]
 
 
+def test_run_reset_step_confirms_the_start_first(tmp_path: Path) -> None:
+    """Two reset episodes of the same move in a row, nothing in between: the controller still
+    holds the first one's target when the second resets, and would take the step at the reset
+    (the states after a reset flow before the scheduled setpoints are out). The second
+    confirms ``start_m`` first and takes the step at its stamp; without a controller the
+    episode is invalid, with no bag."""
+    fake = FakeAxis(reset_delay_s=0.005).start()
+    try:
+        results = [fake.run_reset_step(0.0, 0.04, 0.05, 0.05, tmp_path / f'bag{i}')
+                   for i in range(2)]
+    finally:
+        fake.stop()
+    assert [(r.completed, r.valid) for r in results] == [(True, True)] * 2, \
+        [r.message for r in results]
+    deaf = FakeAxis(reset_delay_s=0.005)  # never started: no controller reports anything
+    res = deaf.run_reset_step(0.0, 0.04, 0.05, 0.05, tmp_path / 'deaf', confirm_timeout_s=0.05)
+    assert (res.completed, res.valid, res.bag) == (False, False, None)
+    assert res.message == ('invalid: /fake: the controller did not confirm the setpoint 0.0 m '
+                           'within 0.05 s (last seen: None)')
+    assert not (tmp_path / 'deaf').exists()
+
+
 def test_run_reset_step_refusals_close_the_bag(tmp_path: Path) -> None:
-    """No reset service, or a refused reset: a TunerError naming it, the bag closed."""
+    """No reset service: a TunerError naming it, no bag; a refused reset: a TunerError
+    naming it, the bag closed."""
     fake = FakeAxis(reset=False)
     with pytest.raises(TunerError) as err:
         fake.run_reset_step(0.0, 0.04, 0.02, 0.05, tmp_path / 'none')
     assert str(err.value) == '/fake: no plant_sim/reset service'
-    assert (tmp_path / 'none').is_dir() and fake._wbag is None and fake._step is None
-    fake = FakeAxis(reset_answer=(False, 'not now'))
-    with pytest.raises(TunerError) as err:
-        fake.run_reset_step(0.0, 0.04, 0.02, 0.05, tmp_path / 'refused')
+    assert not (tmp_path / 'none').exists() and fake._wbag is None and fake._step is None
+    fake = FakeAxis(reset_answer=(False, 'not now')).start()
+    try:
+        with pytest.raises(TunerError) as err:
+            fake.run_reset_step(0.0, 0.04, 0.02, 0.05, tmp_path / 'refused')
+    finally:
+        fake.stop()
     assert str(err.value) == "plant reset refused: 'not now'"
