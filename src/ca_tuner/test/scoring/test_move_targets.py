@@ -14,8 +14,8 @@ target).
 Targets on the full benchmark (worst over 30 moves x 19 plants, noise seed 0; doc/controller.md,
 'Friction and overlap compensation'):
 
-* it2: hunting, steady-state error and overshoot met; 2 % settling of the 100 mm steps
-  **missed** (0.251 s against 0.25 s; guarded here);
+* it2: every target met (hunting 0, steady-state error 0.055 mm, overshoot 1.91 %, 2 %
+  settling of the 100 mm steps 0.231 s; held to the targets here);
 * t1: hunting, steady-state error and overshoot met; 100 mm settling **missed** (0.374 s;
   guarded here);
 * pid: steady-state error met; hunting **missed** (0.084 mm pp against 0.02 mm), overshoot
@@ -53,7 +53,7 @@ REGRESSION_MARGIN = {'hunting_pp_m': (0.2, 5.0e-6), 'steady_state_error_m': (0.2
 #: Figures measured on this subset (noise seed 0) for the targets a file misses here:
 #: file -> metric -> worst [m, %, s].
 GUARDED: dict[str, dict[str, float]] = {
-    'realistic_32mm_it2.yaml': {'settling_time_s (100 mm)': 0.251},
+    'realistic_32mm_it2.yaml': {},
     'realistic_32mm_t1.yaml': {'settling_time_s (100 mm)': 0.340},
     'realistic_32mm_pid.yaml': {'settling_time_s (100 mm)': 0.362},
 }
