@@ -11,7 +11,11 @@ died"). Here the order is fixed instead:
    two ``spin_once`` calls, so the callback that is running finishes normally.
 3. Each node's ``on_shutdown()`` (if it has one) leaves the axis safe: the plant closes its
    valve, the controller sends a last 0 V command and says why.
-4. Only then are the nodes destroyed and the context shut down; the exit code is 0.
+4. Only then are the nodes destroyed and the context shut down; the exit code is 0. This
+   teardown only frees the middleware's resources (peers learn at once that the nodes left),
+   and it is bounded (:class:`TeardownGuard`): should it hang, the process ends without the
+   rest of it after :data:`TEARDOWN_BOUND_S`, with the exit code it would have had and a line
+   that says so.
 
 A second signal during the shutdown raises :class:`KeyboardInterrupt` (a stuck shutdown can
 still be broken). Programs whose main thread blocks in plain Python (the tuner) use
@@ -25,10 +29,12 @@ returns quietly instead of raising.
 
 from __future__ import annotations
 
+import faulthandler
 import functools
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from types import FrameType
 from typing import Any, Protocol, TypeVar
@@ -41,8 +47,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from . import early
 
-__all__ = ['ShutdownSignals', 'init', 'make_executor', 'quiet_after_shutdown', 'run_nodes',
-           'spin']
+__all__ = ['TEARDOWN_BOUND_S', 'ShutdownSignals', 'TeardownGuard', 'init', 'make_executor',
+           'quiet_after_shutdown', 'run_nodes', 'say_goodbye', 'spin', 'teardown']
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 F = TypeVar('F', bound=Callable[..., Any])
@@ -113,14 +119,65 @@ def spin(executor: Executor, stop: ShutdownSignals,
         executor.spin_once(timeout_sec=period_s)
 
 
-def shutdown_nodes(nodes: Iterable[Node], executor: Executor | None = None) -> None:
-    """Give each node its ``on_shutdown()`` (axis safe), shut ``executor`` down, then destroy
-    the nodes; the context stays up.
+#: longest time [s] the teardown after the nodes' ``on_shutdown()`` may take before
+#: :class:`TeardownGuard` ends the process without the rest of it; below the 5 s a supervisor
+#: (``sim_axis``, ``ros2 launch``'s ``sigterm_timeout``) waits before it escalates
+TEARDOWN_BOUND_S = 2.0
 
-    The executor is shut down explicitly: left to the interpreter's exit, the experimental
-    EventsExecutor was seen to keep the process alive for seconds after ``main`` returned.
+
+class TeardownGuard:
+    """Bound the middleware teardown that follows a clean stop (a context manager).
+
+    Once the nodes have made the axis safe, what is left (shutting the executor down,
+    destroying the nodes, shutting the context down) only frees resources, inside rclpy and the
+    DDS implementation. A CI run once saw ``plant_sim`` print its shutdown line and then stay
+    alive until its supervisor killed it 5 s later; where it waited was not captured. If the
+    block has not ended after ``bound_s`` [s], a timer thread writes ``prog: ...`` on stderr and
+    ends the process with ``code`` (:func:`os._exit`: nothing of the teardown is waited for).
+    That thread needs the interpreter lock; should the teardown hold it while blocked, the
+    fallback is :func:`faulthandler.dump_traceback_later` at ``2 bound_s``: every thread's
+    Python stack on stderr, then exit code 1, so that such a hang is at least seen where it is.
+
+    Parameters
+    ----------
+    prog : str
+        Program name for the line on stderr.
+    code : int
+        Exit code if the teardown is cut short (the one the program would have returned).
+    bound_s : float
+        Time [s] the block may take.
     """
-    nodes = list(nodes)
+
+    def __init__(self, prog: str, code: int, bound_s: float = TEARDOWN_BOUND_S) -> None:
+        self.prog, self.code, self.bound_s = prog, int(code), float(bound_s)
+        self._timer: threading.Timer | None = None
+
+    def __enter__(self) -> TeardownGuard:
+        self._timer = threading.Timer(self.bound_s, self._expire)
+        self._timer.daemon = True
+        self._timer.start()
+        faulthandler.dump_traceback_later(2.0 * self.bound_s, exit=True)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        faulthandler.cancel_dump_traceback_later()
+        if self._timer is not None:
+            self._timer.cancel()
+
+    def _expire(self) -> None:
+        try:
+            sys.stderr.write(f'{self.prog}: the ROS teardown did not end within {self.bound_s} '
+                             's after the nodes stopped; ending the process without it\n')
+            sys.stderr.flush()
+            sys.stdout.flush()
+        except (OSError, ValueError):  # closed or a broken pipe: nothing more to say
+            pass
+        os._exit(self.code)
+
+
+def say_goodbye(nodes: Iterable[Node]) -> None:
+    """Give each node its ``on_shutdown()`` (the axis safe: the plant closes its valve, the
+    controller sends a last 0 V command); a failing one is reported, the others still run."""
     for node in nodes:
         hook = getattr(node, 'on_shutdown', None)
         if hook is not None and rclpy.ok():
@@ -128,6 +185,14 @@ def shutdown_nodes(nodes: Iterable[Node], executor: Executor | None = None) -> N
                 hook()
             except Exception as err:  # noqa: BLE001 - a failed goodbye must not hide the exit
                 print(f'{node.get_name()}: on_shutdown failed: {err}', file=sys.stderr)
+
+
+def teardown(nodes: Iterable[Node], executor: Executor | None = None) -> None:
+    """Shut ``executor`` down, then destroy the nodes; the context stays up.
+
+    The executor is shut down explicitly: left to the interpreter's exit, the experimental
+    EventsExecutor was seen to keep the process alive for seconds after ``main`` returned.
+    """
     if executor is not None:
         executor.shutdown(timeout_sec=1.0)
     for node in nodes:
@@ -163,11 +228,15 @@ def run_nodes(prog: str, make_nodes: Callable[[], list[Node]],
         print(f'{prog}: error: {err}', file=sys.stderr, flush=True)
         code = 2
     finally:
-        try:
-            shutdown_nodes(nodes, executor)
-        finally:
-            rclpy.try_shutdown()
-            stop.restore()
+        say_goodbye(nodes)
+        # cut short, the teardown ends the process with the code it would have had (1 while
+        # an unexpected exception is on its way out)
+        with TeardownGuard(prog, code if sys.exc_info()[0] is None else 1):
+            try:
+                teardown(nodes, executor)
+            finally:
+                rclpy.try_shutdown()
+                stop.restore()
     return code
 
 

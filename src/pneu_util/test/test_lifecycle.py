@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -68,3 +71,41 @@ def test_stamps_round_trip() -> None:
     msg = stamp_msg(t_ns)
     assert (msg.sec, msg.nanosec) == (1_797_430_329, 932_972_314)
     assert stamp_ns(msg) == t_ns
+
+
+GUARD_SCRIPT = '''
+import ctypes, sys, time
+from pneu_util.lifecycle import TeardownGuard
+block = sys.argv[1]
+with TeardownGuard('prog', 3, bound_s=0.3):
+    if block == 'sleep':  # blocked, the interpreter lock free
+        time.sleep(30)
+    elif block == 'locked':  # blocked in C while holding the interpreter lock
+        ctypes.PyDLL(None).sleep(30)
+time.sleep(1.0)  # past both bounds: the guard is off once the block ended
+print('returned')
+'''
+
+
+def _run_guard(block: str) -> tuple[int, str, str, float]:
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, '-c', GUARD_SCRIPT, block], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, 'PYTHONFAULTHANDLER': ''})
+    return proc.returncode, proc.stdout, proc.stderr, time.monotonic() - t0
+
+
+def test_teardown_guard_ends_a_hung_teardown_with_the_programs_code() -> None:
+    """A teardown blocked for 30 s ends after the 0.3 s bound with the given code and a line
+    on stderr; one blocked while holding the interpreter lock ends at twice the bound with
+    every thread's stack (exit code 1); one that ends in time is not cut."""
+    code, out, err, wall = _run_guard('sleep')
+    assert (code, out) == (3, ''), err
+    assert err == ('prog: the ROS teardown did not end within 0.3 s after the nodes stopped; '
+                   'ending the process without it\n')
+    assert wall < 20.0
+    code, out, err, wall = _run_guard('locked')
+    assert (code, out) == (1, ''), err
+    assert 'Timeout (0:00:00.600000)!' in err and 'line 9' in err
+    assert wall < 20.0
+    code, out, err, _ = _run_guard('none')
+    assert (code, out, err) == (0, 'returned\n', '')
