@@ -27,6 +27,7 @@ import importlib
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 from types import FrameType
 from typing import NoReturn
@@ -34,6 +35,8 @@ from typing import NoReturn
 __all__ = ['exit_now', 'has_handlers', 'install', 'run_main', 'take_pending']
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: time [s] :func:`exit_now` gives the :mod:`atexit` functions before it ends the process anyway
+EXIT_FUNCS_BOUND_S = 2.0
 _pending: int | None = None
 
 
@@ -87,7 +90,8 @@ def take_pending() -> int | None:
 
 
 def exit_now(code: int) -> NoReturn:
-    """End the process with ``code``: :mod:`atexit` functions, streams flushed, ``os._exit``.
+    """End the process with ``code``: :mod:`atexit` functions (at most
+    :data:`EXIT_FUNCS_BOUND_S`), streams flushed, ``os._exit``.
 
     Only for a program that has finished (its ROS context shut down): threads still running
     are not waited for.
@@ -95,7 +99,16 @@ def exit_now(code: int) -> NoReturn:
     run_exitfuncs = getattr(atexit, '_run_exitfuncs', None)  # CPython; elsewhere a plain exit
     if run_exitfuncs is None:
         sys.exit(code)
+    # the exit functions (numba's, llvmlite's) get EXIT_FUNCS_BOUND_S, as the ROS teardown
+    # before them (pneu_util.lifecycle.TeardownGuard): then the process ends regardless
+    guard = threading.Timer(EXIT_FUNCS_BOUND_S, _flush_and_exit, args=(code,))
+    guard.daemon = True
+    guard.start()
     run_exitfuncs()
+    _flush_and_exit(code)
+
+
+def _flush_and_exit(code: int) -> NoReturn:
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

@@ -14,9 +14,11 @@ from pneu_util import early
 from pneu_util.lifecycle import ShutdownSignals
 
 
-def _program(tmp: Path, import_s: float, body: str) -> subprocess.Popen[str]:
+def _program(tmp: Path, import_s: float, body: str, *, buffered: bool = False
+             ) -> subprocess.Popen[str]:
     """A program started like the console entry points: ``run_main('slowmod')``, where the
-    import of ``slowmod`` takes ``import_s`` [s] and its ``main`` is ``body``."""
+    import of ``slowmod`` takes ``import_s`` [s] and its ``main`` is ``body`` (``buffered``:
+    its standard streams block-buffered whatever the environment says)."""
     (tmp / 'slowmod.py').write_text(textwrap.dedent(f'''
         import time
         time.sleep({import_s})
@@ -24,9 +26,10 @@ def _program(tmp: Path, import_s: float, body: str) -> subprocess.Popen[str]:
         def main():
         ''') + textwrap.indent(textwrap.dedent(body), '    '))
     code = 'from pneu_util.early import run_main\nrun_main("slowmod")\n'
+    env = {k: v for k, v in os.environ.items() if not (buffered and k == 'PYTHONUNBUFFERED')}
     return subprocess.Popen([sys.executable, '-c', code], cwd=tmp, text=True,
-                            env={**os.environ, 'PYTHONPATH': f'{tmp}:{os.environ["PYTHONPATH"]}'
-                                 if os.environ.get('PYTHONPATH') else str(tmp)},
+                            env={**env, 'PYTHONPATH': f'{tmp}:{env["PYTHONPATH"]}'
+                                 if env.get('PYTHONPATH') else str(tmp)},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
@@ -103,3 +106,21 @@ def test_entry_modules_import_no_core() -> None:
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == '[]'
+
+
+def test_exit_now_bounds_the_exit_functions(tmp_path: Path) -> None:
+    """An atexit function that blocks for 30 s: the process still ends with the program's code
+    about EXIT_FUNCS_BOUND_S later, with what was printed before; one that returns runs."""
+    body = '''
+        import atexit, sys, time
+        atexit.register(time.sleep, 30.0)
+        atexit.register(print, 'exit function ran')  # the last registered runs first
+        print('main done')
+        return 4
+        '''
+    t0 = time.monotonic()
+    proc = _program(tmp_path, 0.0, body, buffered=True)
+    out, err = proc.communicate(timeout=30.0)
+    wall = time.monotonic() - t0
+    assert (proc.returncode, out, err) == (4, 'main done\nexit function ran\n', '')
+    assert early.EXIT_FUNCS_BOUND_S <= wall < 20.0
