@@ -37,7 +37,7 @@ from ca_tuner.bags.replay import COMMAND_TOPIC, ReplayCursor, rate_reason, repla
 from ca_tuner.cli import replay_bag as cli
 from ca_tuner.errors import TunerError
 from pneu_msgs.msg import ActuatorState, PositionSetpoint, ValveCommand
-from pneu_util.lifecycle import init
+from pneu_util.lifecycle import TeardownGuard, init
 
 MSG_TYPES: dict[str, Any] = {'setpoint': PositionSetpoint, 'state': ActuatorState,
                              COMMAND_TOPIC: ValveCommand}
@@ -183,9 +183,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             cur = node.cursor
             print(cli.summary_line(cur.published, cur.passes, cur.loop, args.bag,
                                    time.monotonic() - start, node.rate), flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.restore()
+        with TeardownGuard(cli.PROG, code):  # bounded (pneu_util.lifecycle)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            stop.restore()
     return code
 
 

@@ -43,7 +43,7 @@ from ca_tuner.errors import TunerError
 from ca_tuner.ros.episode_node import EpisodeRunner
 from ca_tuner.tuning.settings import DOUBLE_ARRAY, PARAMS, check_settings
 from ca_tuner.tuning.tuner_run import TunerRun
-from pneu_util.lifecycle import init
+from pneu_util.lifecycle import TeardownGuard, init
 
 
 def _error_line(text: str) -> None:
@@ -116,13 +116,14 @@ def main(argv: list[str] | None = None) -> int:
         code = 1 if node is not None and node.runners else 2
         _error_line(str(err))
     finally:
-        try:
-            if node is not None:
-                node.close()
-                node.destroy_node()
-        finally:
-            rclpy.try_shutdown()
-            stop.restore()
+        with TeardownGuard('tuner', code):  # bounded (pneu_util.lifecycle)
+            try:
+                if node is not None:
+                    node.close()
+                    node.destroy_node()
+            finally:
+                rclpy.try_shutdown()
+                stop.restore()
     return code
 
 
