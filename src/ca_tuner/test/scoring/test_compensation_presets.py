@@ -12,9 +12,10 @@ pressure quantization and pressure noise. On that plant, with its sensor model (
 * without hunting (peak-to-peak of the true position over the last second <= 0.02 mm),
 * with an overshoot of at most 2 %.
 
-The plain defaults and the files' own gains with the compensation switched off do not: they
-stop millimetres short (the PD's command near the target stays inside the valve's dead band),
-so the compensation is what meets the targets.
+The plain defaults and the files' own gains with the compensation switched off do not: the
+defaults stop millimetres short (the PD's command near the target stays inside the valve's dead
+band); with the files' gains the piston sticks millimetres short of the target or beyond it
+after an overshoot. The compensation is what meets the targets.
 """
 
 from __future__ import annotations
@@ -99,7 +100,8 @@ def test_realistic_file_positions_without_hunting(name: str, step_m: float, seed
 @pytest.mark.parametrize('kind', CONTROLLER_TYPES)
 def test_without_compensation_the_targets_are_missed(kind: str) -> None:
     """The plain default and the file's gains with every compensation field 0 miss the
-    targets on the same runs (they stop short of the target)."""
+    targets on the same runs: the piston sticks more than 0.1 mm from the target, short of it
+    or beyond it."""
     tuned = next(c for c in CONFIGS.values() if c.controller_type == kind)
     plain = ControllerConfig(controller_type=kind)
     uncompensated = tuned.replace(**dict.fromkeys(COMPENSATION_FIELDS, 0.0))
