@@ -32,7 +32,7 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn
 
-__all__ = ['exit_now', 'has_handlers', 'install', 'run_main', 'take_pending']
+__all__ = ['exit_later', 'exit_now', 'has_handlers', 'install', 'run_main', 'take_pending']
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: time [s] :func:`exit_now` gives the :mod:`atexit` functions before it ends the process anyway
@@ -101,19 +101,29 @@ def exit_now(code: int) -> NoReturn:
         sys.exit(code)
     # the exit functions (numba's, llvmlite's) get EXIT_FUNCS_BOUND_S, as the ROS teardown
     # before them (pneu_util.lifecycle.TeardownGuard): then the process ends regardless
-    guard = threading.Timer(EXIT_FUNCS_BOUND_S, _flush_and_exit, args=(code,))
-    guard.daemon = True
-    guard.start()
+    exit_later(EXIT_FUNCS_BOUND_S, code)
     run_exitfuncs()
     _flush_and_exit(code)
 
 
-def _flush_and_exit(code: int) -> NoReturn:
-    for stream in (sys.stdout, sys.stderr):
-        try:
+def exit_later(delay_s: float, code: int, line: str | None = None) -> threading.Timer:
+    """Start a daemon timer that, ``delay_s`` [s] from now, writes ``line`` (if given) on
+    stderr, flushes the standard streams and ends the process with ``code`` (:func:`os._exit`:
+    nothing else is waited for); ``cancel()`` the returned timer to call it off."""
+    timer = threading.Timer(delay_s, _flush_and_exit, args=(code, line))
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
+def _flush_and_exit(code: int, line: str | None = None) -> NoReturn:
+    try:
+        if line is not None:
+            sys.stderr.write(line + '\n')
+        for stream in (sys.stdout, sys.stderr):
             stream.flush()
-        except (OSError, ValueError):  # closed or a broken pipe: nothing more to say
-            pass
+    except (OSError, ValueError):  # closed or a broken pipe: nothing more to say
+        pass
     os._exit(code)
 
 

@@ -153,9 +153,9 @@ class TeardownGuard:
         self._timer: threading.Timer | None = None
 
     def __enter__(self) -> TeardownGuard:
-        self._timer = threading.Timer(self.bound_s, self._expire)
-        self._timer.daemon = True
-        self._timer.start()
+        self._timer = early.exit_later(
+            self.bound_s, self.code, f'{self.prog}: the ROS teardown did not end within '
+            f'{self.bound_s} s after the nodes stopped; ending the process without it')
         faulthandler.dump_traceback_later(2.0 * self.bound_s, exit=True)
         return self
 
@@ -163,16 +163,6 @@ class TeardownGuard:
         faulthandler.cancel_dump_traceback_later()
         if self._timer is not None:
             self._timer.cancel()
-
-    def _expire(self) -> None:
-        try:
-            sys.stderr.write(f'{self.prog}: the ROS teardown did not end within {self.bound_s} '
-                             's after the nodes stopped; ending the process without it\n')
-            sys.stderr.flush()
-            sys.stdout.flush()
-        except (OSError, ValueError):  # closed or a broken pipe: nothing more to say
-            pass
-        os._exit(self.code)
 
 
 def say_goodbye(nodes: Iterable[Node]) -> None:
