@@ -382,9 +382,7 @@ class Controller:
                         u = u + c.k_brake * excess
             if c.kd_fine > 0.0 and abs(e) < c.e_fine:
                 if c.u_fine_max > 0.0:  # the damping term bounded to +-u_fine_max
-                    fine = c.kd_fine * de
-                    u = u + (-c.u_fine_max if fine < -c.u_fine_max else
-                             (c.u_fine_max if fine > c.u_fine_max else fine))
+                    u = u + min(max(c.kd_fine * de, -c.u_fine_max), c.u_fine_max)
                 else:
                     u = u + c.kd_fine * de
             if c.u_breakaway > 0.0:
